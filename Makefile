@@ -1,0 +1,30 @@
+# twmr: the two commands of the README, and what they need.
+# `make paper` runs the paper's scenario end to end; `make test` runs every test.
+# Both create the virtual environment on first use (ROS 2 Jazzy from pinned PyPI wheels).
+
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= runs/paper
+
+.PHONY: paper test bench venv clean
+
+venv: $(STAMP)
+
+$(STAMP): setup.py setup.cfg package.xml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[wheels,test]'
+	touch $(STAMP)
+
+paper: $(STAMP)
+	$(VENV)/bin/twmr run --out $(OUT)
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+bench: $(STAMP)
+	$(VENV)/bin/twmr bench
+
+clean:
+	rm -rf $(VENV) runs build install log *.egg-info

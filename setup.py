@@ -1,0 +1,58 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""ament_python package ``twmr``: KC + ISMC torque-level tracking for a two-wheeled robot."""
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'twmr'
+
+# ROS 2 Jazzy itself is never an install requirement: on a ROS install it comes from
+# /opt/ros/jazzy (rosdep keys in package.xml); in a plain virtual environment it comes
+# from the pinned PyPI wheels of the ``wheels`` extra.
+JAZZY_WHEELS = [
+    'ros-jazzy-rclpy[fastrtps]==7.1.6',
+    'ros-jazzy-rmw-fastrtps-cpp==8.4.3',
+    'ros-jazzy-common-interfaces==5.3.6',
+]
+
+
+def _config_files(sub: str) -> list:
+    return sorted(glob(os.path.join('config', sub, '*.yaml')))
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    package_data={'twmr_sim': ['py.typed'], 'twmr_control': ['py.typed']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', _config_files('')),
+        ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
+        ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
+    ],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags', 'mcap', 'matplotlib'],
+    extras_require={
+        'wheels': JAZZY_WHEELS,
+        'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3'],
+        'cluster': ['dask[distributed]'],
+    },
+    zip_safe=True,
+    maintainer='twmr developers',
+    maintainer_email='twmr@example.org',
+    description='KC + ISMC torque-level trajectory tracking for a two-wheeled mobile robot',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'twmr = twmr_sim.cli:main',
+            'plant_node = twmr_sim.plant_node:main',
+            'path_node = twmr_control.path_node:main',
+            'controller_node = twmr_control.controller_node:main',
+            'recorder_node = twmr_sim.bag.recorder_node:main',
+            'player_node = twmr_sim.bag.player_node:main',
+        ],
+    },
+)
