@@ -246,7 +246,7 @@ def control_step(state: ControllerState, config: ControllerConfig, t: float,
         q1, q2 = gains.Q
         u1, u2 = (q1 + kv1) * e_v1, (q2 + kv2) * e_v2
 
-    g, h = config.torque_map.G, config.torque_map.H  # type: ignore[union-attr]    # τ = M̂T(ż_d + u) + ω V̂₀T z
+    g, h = config.torque_map.G, config.torque_map.H  # type: ignore[union-attr]
     a1, a2 = dv_d + u1, domega_d + u2
     tau_r = g[0] * a1 + g[1] * a2 + omega * (h[0] * v + h[1] * omega)
     tau_l = g[2] * a1 + g[3] * a2 + omega * (h[2] * v + h[3] * omega)
