@@ -24,7 +24,7 @@ class ScalarMath:
     sin = staticmethod(math.sin)
     tanh = staticmethod(math.tanh)
     sqrt = staticmethod(math.sqrt)
-    ceil = staticmethod(math.ceil)
+    fmod = staticmethod(math.fmod)
     isfinite = staticmethod(math.isfinite)
     fabs = staticmethod(math.fabs)
 
@@ -49,7 +49,7 @@ class NumpyMath:
     sin = staticmethod(np.sin)
     tanh = staticmethod(np.tanh)
     sqrt = staticmethod(np.sqrt)
-    ceil = staticmethod(np.ceil)
+    fmod = staticmethod(np.fmod)
     isfinite = staticmethod(np.isfinite)
     fabs = staticmethod(np.fabs)
     sign = staticmethod(np.sign)
@@ -62,5 +62,10 @@ NUMPY = NumpyMath()
 
 
 def wrap_angle(angle: Any, xp: Any = SCALAR) -> Any:
-    """Wrap an angle [rad] to (−π, π] (NOTES §2: e3 = φ_r − φ wrapped)."""
-    return angle - TAU * xp.ceil((angle - math.pi) / TAU)
+    """Wrap an angle [rad] to (−π, π] (NOTES §2: e3 = φ_r − φ wrapped).
+
+    fmod is exact, and so are both folds (Sterbenz), so the result never leaves the range.
+    """
+    wrapped = xp.fmod(angle, TAU)
+    wrapped = xp.where(wrapped > math.pi, wrapped - TAU, wrapped)
+    return xp.where(wrapped <= -math.pi, wrapped + TAU, wrapped)

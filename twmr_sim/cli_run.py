@@ -16,6 +16,10 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """Options every simulating command shares."""
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS 2 parameter file (default: the installed config/paper.yaml)')
+    parser.add_argument('--scenario', default=None, metavar='NAME|FILE',
+                        help='parameter file layered over --config: a NAME of '
+                             'config/scenarios/NAME.yaml (e.g. disturbance_constant) or a '
+                             'path; --set goes on top')
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help="simulated time [s] (default: the path's duration, 245.66 s)")
     parser.add_argument('--switching', choices=('sign', 'sat', 'tanh'), default=None,
@@ -33,7 +37,9 @@ def scenario_overrides(args: argparse.Namespace) -> List[str]:
 
 
 def load_scenario(args: argparse.Namespace) -> Scenario:
-    return Scenario.load(args.config, scenario_overrides(args), args.duration)
+    """The Scenario of ``args``: --config, then --scenario over it, then --set/--switching."""
+    return Scenario.load(args.config, scenario_overrides(args), args.duration,
+                         scenario=getattr(args, 'scenario', None))
 
 
 def write_run(out: Path, result: RunResult, extra: Dict[str, Any] = None) -> Dict[str, Any]:
@@ -47,12 +53,23 @@ def write_run(out: Path, result: RunResult, extra: Dict[str, Any] = None) -> Dic
     return metrics
 
 
+def _number(value: Any, digits: int) -> str:
+    """``value`` with ``digits`` decimals, or ``n/a`` for None (e.g. a run shorter than 10 s)."""
+    return 'n/a' if value is None else f'{value:.{digits}f}'
+
+
 def summary(metrics: Dict[str, Any]) -> str:
     settling = metrics['settling_time_s']
-    return (f"settling 1cm/1deg {settling['1cm_1deg']} s, 1mm/0.5deg {settling['1mm_0.5deg']} s;"
-            f" error RMS {metrics['error_rms_mm']:.3f} mm; v mean {metrics['v_mean_mm_s']:.2f}"
-            f" mm/s (std {metrics['v_std_mm_s']:.3f}); {metrics['real_time_factor']:.0f}x real"
-            ' time')
+    text = (f"settling 1cm/1deg {settling['1cm_1deg']} s, 1mm/0.5deg {settling['1mm_0.5deg']} s;"
+            f" error RMS {_number(metrics['error_rms_mm'], 3)} mm; v mean "
+            f"{_number(metrics['v_mean_mm_s'], 2)} mm/s (std {_number(metrics['v_std_mm_s'], 3)});"
+            f" {_number(metrics['real_time_factor'], 0)}x real time")
+    faults = metrics.get('faults')
+    if faults:
+        text += (f"; odometry: {faults['odometry_dropped']} samples dropped, latency "
+                 f"{faults['odometry_latency_s']:g} s, {faults['command_timeout_periods']} "
+                 'periods past the command timeout')
+    return text
 
 
 def handle_run(args: argparse.Namespace) -> int:

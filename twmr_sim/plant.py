@@ -4,20 +4,27 @@
 
 ``integrate_hold`` is the one integrator: the offline runner, the batch engine and the
 plant node all advance the plant through it (via ``Plant`` for single runs).
+
+Safety: a frictionless plant under zero torque coasts forever, so a plant whose commands
+stop must do something. ``CommandWatchdog`` holds the last command for at most
+``command_timeout_s`` and then applies the timeout action (``WatchdogConfig``): ``zero``
+torque, or ``brake``, a motor-driver-like velocity loop that drives each wheel speed to zero
+with at most ``brake_torque_nm`` (``Plant.advance_without_command``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping, Optional, Tuple
 
 from twmr_sim.array_math import SCALAR
 from twmr_sim.disturbance import Disturbance
-from twmr_sim.dynamics import PlantCoefficients, State, state_derivative
+from twmr_sim.dynamics import inertia_entries, PlantCoefficients, State, state_derivative
 from twmr_sim.errors import ParameterError
 from twmr_sim.pose import Pose2D
 from twmr_sim.parameters import check_known, subtree
 from twmr_sim.robot import RobotParameters
-from twmr_sim.validation import non_negative, positive
+from twmr_sim.validation import choice, non_negative, positive
 
 NS_PER_S = 1_000_000_000
 
@@ -176,6 +183,186 @@ class Plant:
         self.t_ns += duration_ns
         return self.state
 
+    @property
+    def brake_gain(self) -> float:
+        """k [N·m·s/rad] of the brake τ = −clip(k η, ±brake_torque_nm), per wheel.
+
+        The brake torque is recomputed at every plant step h (a motor driver's velocity
+        loop runs much faster than the 100 Hz controller) and held over that step. Without
+        Coriolis and disturbance, M̄ η̇ = τ (Eq. 12), so one held step gives
+        η⁺ = (I − h k M̄⁻¹) η, with eigenvalues 1 − h k/μ_i (μ_i the eigenvalues of M̄,
+        a ± c for M̄ = [[a, c], [c, a]]). No eigenvalue changes sign, i.e. no wheel speed
+        overshoots zero and chatters, iff h k < μ_min; k = μ_min / (2h) halves the fast mode
+        each step and damps the slow one by 1 − μ_min/(2 μ_max) per step (Table 1 at 1 kHz:
+        k ≈ 251 N·m·s/rad, slow time constant ≈ 8 ms). Recomputed once per hold instead
+        (h = 10 ms) the same bound gives a ten times softer brake.
+        """
+        a, c, _, _ = inertia_entries(self.config.robot)
+        return (a - abs(c)) / (2.0 * self._step_ns * 1e-9)
+
+    def timeout_torque(self, action: str, brake_torque_nm: float) -> Tuple[float, float]:
+        """The wheel torques [N·m] the timeout ``action`` applies at the current state.
+
+        ``zero``: (0, 0). ``brake``: τ_i = −clip(k η_i, ±brake_torque_nm) with η = T z
+        (Eq. 6) the true wheel speeds and k = ``brake_gain``; then the actuator limit.
+        """
+        if action == 'zero':
+            return 0.0, 0.0
+        _, _, _, v, omega = self.state[:5]
+        r, b = self.config.robot.r, self.config.robot.b
+        k, limit = self.brake_gain, brake_torque_nm
+        clip = SCALAR.clip
+        return self.limit(clip(-k * (v + b * omega) / r, -limit, limit),
+                          clip(-k * (v - b * omega) / r, -limit, limit))
+
+    def advance_without_command(self, duration_ns: int, action: str = 'brake',
+                                brake_torque_nm: float = 20.0) -> State:
+        """Integrate ``duration_ns`` with no valid command: the timeout ``action``.
+
+        ``zero`` holds τ = 0 (a frictionless plant then coasts). ``brake`` recomputes
+        ``timeout_torque`` at every plant step (see ``brake_gain`` for why per step), so the
+        wheels stop without chatter; against a constant disturbance f a pure velocity brake
+        leaves a small creep speed η = M̄ T f / k, and with |M̄ T f| > brake_torque_nm it
+        cannot hold at all. Afterwards ``applied_torque`` is the mean torque of the interval.
+
+        Args:
+            duration_ns: a whole number of plant steps [ns].
+            action: ``zero`` or ``brake``.
+            brake_torque_nm: largest braking torque per wheel [N·m].
+        """
+        choice('plant_node.timeout_action', action, TIMEOUT_ACTIONS)
+        step = self._step_ns
+        substeps, remainder = divmod(duration_ns, step)
+        if remainder:
+            raise ParameterError(f'plant: a hold of {duration_ns} ns is not a whole number of '
+                                 f'{step} ns steps (plant_node.rate_hz)')
+        if action == 'zero' or substeps == 0:
+            return self.advance(0.0, 0.0, duration_ns)
+        h = step * 1e-9
+        sum_r = sum_l = 0.0
+        for _ in range(substeps):
+            tau_r, tau_l = self.timeout_torque(action, brake_torque_nm)
+            sum_r, sum_l = sum_r + tau_r, sum_l + tau_l
+            self.state = integrate_hold(self.state, tau_r, tau_l, self.t, h, 1,
+                                        self.coefficients, self.config.disturbance)
+            self.t_ns += step
+        self.applied_torque = (sum_r / substeps, sum_l / substeps)
+        return self.state
+
+
+TIMEOUT_ACTIONS = ('zero', 'brake')
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    """What the plant does when commands stop arriving.
+
+    Attributes:
+        command_timeout_s: how long [s] the last command is held; 0 = forever (no watchdog).
+            Rounded up to whole plant steps.
+        timeout_action: ``brake`` (default) or ``zero`` torque after the timeout.
+        brake_torque_nm: largest braking torque per wheel [N·m] (``brake``).
+    """
+
+    command_timeout_s: float = 0.5
+    timeout_action: str = 'brake'
+    brake_torque_nm: float = 20.0
+
+    def __post_init__(self) -> None:
+        non_negative('plant_node.command_timeout_s', self.command_timeout_s)
+        choice('plant_node.timeout_action', self.timeout_action, TIMEOUT_ACTIONS)
+        positive('plant_node.brake_torque_nm', self.brake_torque_nm)
+
+
+def watchdog_config_from_parameters(flat: Mapping[str, Any]) -> WatchdogConfig:
+    """WatchdogConfig from the plant node's parameters (absent = the defaults)."""
+    return WatchdogConfig(
+        command_timeout_s=non_negative('plant_node.command_timeout_s',
+                                       flat.get('command_timeout_s', 0.5)),
+        timeout_action=choice('plant_node.timeout_action', flat.get('timeout_action', 'brake'),
+                              TIMEOUT_ACTIONS),
+        brake_torque_nm=positive('plant_node.brake_torque_nm', flat.get('brake_torque_nm', 20.0)),
+    )
+
+
+class CommandWatchdog:
+    """The plant's command watchdog: hold the last command, then the timeout action.
+
+    Use, in the offline runner and in the ROS plant node alike::
+
+        watchdog = CommandWatchdog(plant, config)
+        watchdog.command(tau_r, tau_l)   # whenever a command arrives (stamped plant.t_ns)
+        watchdog.advance(duration_ns)    # every plant tick, command or not
+
+    ``advance`` holds the last command until it is ``command_timeout_s`` old and applies
+    the timeout action for the rest of the interval (split at that plant step). Before the
+    first command the "last command" is zero torque, given at ``reset`` time.
+    ``timeout_periods`` counts the ``advance`` calls that applied the timeout action.
+
+    Args:
+        plant: the plant it guards.
+        config: timeout, action and brake torque.
+    """
+
+    def __init__(self, plant: Plant, config: WatchdogConfig) -> None:
+        self.plant = plant
+        self.config = config
+        step = plant.config.step_ns
+        timeout = round(config.command_timeout_s * NS_PER_S)
+        # None = no timeout; otherwise whole plant steps, rounded up
+        self.timeout_ns: Optional[int] = (None if timeout == 0
+                                          else -(-timeout // step) * step)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last command: zero torque, given now."""
+        self.command_torque: Tuple[float, float] = (0.0, 0.0)
+        self.command_t_ns = self.plant.t_ns
+        self.timeout_periods = 0
+
+    def command(self, tau_r: float, tau_l: float) -> None:
+        """A new command τ = [tau_r, tau_l] [N·m], valid from the plant's current time."""
+        self.command_torque = (tau_r, tau_l)
+        self.command_t_ns = self.plant.t_ns
+
+    @property
+    def deadline_ns(self) -> Optional[int]:
+        """Plant time [ns] at which the last command expires (None: never)."""
+        return None if self.timeout_ns is None else self.command_t_ns + self.timeout_ns
+
+    @property
+    def timed_out(self) -> bool:
+        """True when the last command has expired at the plant's current time."""
+        deadline = self.deadline_ns
+        return deadline is not None and self.plant.t_ns >= deadline
+
+    def torque(self) -> Tuple[float, float]:
+        """The torque [N·m] in force from now: the command, or the timeout action's."""
+        if self.timed_out:
+            return self.plant.timeout_torque(self.config.timeout_action,
+                                             self.config.brake_torque_nm)
+        return self.command_torque
+
+    def advance(self, duration_ns: int) -> State:
+        """Advance the plant ``duration_ns`` (whole plant steps) under the watchdog."""
+        plant, config = self.plant, self.config
+        deadline = self.deadline_ns
+        held = duration_ns if deadline is None else max(0, min(duration_ns,
+                                                                deadline - plant.t_ns))
+        if held:
+            plant.advance(*self.command_torque, held)
+        if held < duration_ns:
+            held_torque = plant.applied_torque
+            plant.advance_without_command(duration_ns - held, config.timeout_action,
+                                          config.brake_torque_nm)
+            self.timeout_periods += 1
+            if held:  # report the mean over the whole interval
+                share = held / duration_ns
+                plant.applied_torque = tuple(  # type: ignore[assignment]
+                    share * h + (1.0 - share) * a
+                    for h, a in zip(held_torque, plant.applied_torque))
+        return plant.state
+
 
 PLANT_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'rate_hz', 'torque_limit_nm',
                     'wheel_friction', 'robot.*', 'initial_pose.*', 'disturbance.*')
@@ -199,4 +386,4 @@ def plant_config_from_parameters(flat: Mapping[str, Any]) -> PlantConfig:
 # Parameters only the ROS plant node has (the node declares and validates them).
 PLANT_NODE_PARAMETERS = ('lockstep', 'real_time_factor', 'command_timeout_s', 'timeout_action',
                          'brake_torque_nm', 'odom_noise.*', 'odom_latency_s', 'odom_dropout',
-                         'seed', 'frame_id', 'child_frame_id')
+                         'seed', 'frame_id', 'child_frame_id', 'duration_s')

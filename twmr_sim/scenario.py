@@ -1,18 +1,53 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""A complete simulation set-up, built from the same parameters the three nodes read."""
+"""A complete simulation set-up, built from the same parameters the three nodes read.
+
+Named scenarios live in ``config/scenarios/NAME.yaml``: ROS 2 parameter files layered over
+``config/paper.yaml`` (``twmr run --scenario NAME|FILE``), so each states only what it
+changes.
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, Iterable, Optional
+from typing import Dict, Iterable, List, Optional, Union
 
 from twmr_control.controller import ControllerConfig, controller_config_from_parameters
 from twmr_control.trajectory import Trajectory, trajectory_from_parameters
 from twmr_sim.errors import ParameterError
-from twmr_sim.parameters import Flat, load_parameters, node_parameters
-from twmr_sim.plant import PlantConfig, period_ns, plant_config_from_parameters
+from twmr_sim.odometry import odometry_faults_from_parameters, OdometryFaults
+from twmr_sim.parameters import (apply_overrides, default_config_dir, Flat, load_parameters,
+                                 merge_files, node_parameters, paper_config_path)
+from twmr_sim.plant import (period_ns, plant_config_from_parameters, PlantConfig,
+                            watchdog_config_from_parameters, WatchdogConfig)
 from twmr_sim.validation import positive
+
+
+def scenario_dir() -> Path:
+    """The folder of the named scenarios (``config/scenarios``)."""
+    return default_config_dir() / 'scenarios'
+
+
+def available_scenarios() -> List[str]:
+    """Names of the scenarios in ``config/scenarios`` (file names without ``.yaml``)."""
+    folder = scenario_dir()
+    return sorted(path.stem for path in folder.glob('*.yaml')) if folder.is_dir() else []
+
+
+def scenario_path(name_or_file: Union[str, Path]) -> Path:
+    """The file of a scenario given by NAME (``config/scenarios/NAME.yaml``) or by path.
+
+    Anything with a path separator or a ``.yaml``/``.yml`` suffix is a file; an unknown
+    NAME raises ParameterError listing the available names.
+    """
+    text = str(name_or_file)
+    if '/' in text or text.endswith(('.yaml', '.yml')) or Path(text).is_file():
+        return Path(text)
+    path = scenario_dir() / f'{text}.yaml'
+    if not path.is_file():
+        raise ParameterError(f'scenario {text!r}: no such scenario in config/scenarios; available: '
+                             f'{", ".join(available_scenarios()) or "none"}')
+    return path
 
 
 @dataclass(frozen=True)
@@ -23,6 +58,8 @@ class Scenario:
         control_period_ns: controller period [ns]; the plant holds each torque this long.
         duration_s: simulated time [s]; default the path's duration (245.66 s for the paper).
         parameters: the node parameters it was built from (for the ROS graph).
+        odometry: odometry faults between plant and controller (default: none).
+        watchdog: the plant's command timeout and timeout action.
     """
 
     plant: PlantConfig
@@ -31,6 +68,8 @@ class Scenario:
     control_period_ns: int
     duration_s: float
     parameters: Dict[str, Flat]
+    odometry: OdometryFaults = OdometryFaults()
+    watchdog: WatchdogConfig = WatchdogConfig()
 
     @property
     def steps(self) -> int:
@@ -53,12 +92,30 @@ class Scenario:
             raise ParameterError(
                 'control_rate_hz: plant and controller must share one control period that is '
                 f'a whole number of plant steps (plant_node.rate_hz = {plant.rate_hz:g})')
+        watchdog = watchdog_config_from_parameters(plant_flat)
+        if 0.0 < watchdog.command_timeout_s * 1e9 < period:
+            # a shorter timeout would expire between two commands of a healthy controller
+            raise ParameterError(
+                f'plant_node.command_timeout_s: expected 0 (off) or at least one control '
+                f'period ({period * 1e-9:g} s), got {watchdog.command_timeout_s:g}')
         duration = trajectory.duration if duration_s is None else positive(
             '--duration', duration_s)
-        return cls(plant, controller, trajectory, period, duration, files)
+        return cls(plant, controller, trajectory, period, duration, files,
+                   odometry_faults_from_parameters(plant_flat), watchdog)
 
     @classmethod
     def load(cls, config: Optional[Path] = None, overrides: Iterable[str] = (),
-             duration_s: Optional[float] = None) -> 'Scenario':
-        """From a parameter file (default config/paper.yaml) and ``NODE.PARAM=VALUE``s."""
-        return cls.from_parameters(load_parameters(config, overrides), duration_s)
+             duration_s: Optional[float] = None,
+             scenario: Union[str, Path, None] = None) -> 'Scenario':
+        """From a parameter file (default config/paper.yaml) and ``NODE.PARAM=VALUE``s.
+
+        Args:
+            config: the base parameter file (default: config/paper.yaml).
+            overrides: ``NODE.PARAM=VALUE`` strings, applied last.
+            duration_s: simulated time [s] (default: the path's duration).
+            scenario: a scenario NAME or file layered over ``config`` (``scenario_path``).
+        """
+        if scenario is None:
+            return cls.from_parameters(load_parameters(config, overrides), duration_s)
+        files = merge_files([config or paper_config_path(), scenario_path(scenario)])
+        return cls.from_parameters(apply_overrides(files, overrides), duration_s)

@@ -1,0 +1,275 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``controller_node``: KC + ISMC on odometry and a moving reference → per-wheel torques.
+
+Topics (relative names, so namespaces and remaps work):
+    odom (nav_msgs/Odometry, in)          pose of M in odom, twist (v, ω) in base_link
+    reference (nav_msgs/Odometry, in)     the reference point R and (v_r, ω_r); transient local
+    wheel_torques (std_msgs/Float64MultiArray, out)   [τ_right, τ_left] [N·m]; remap to
+        /effort_controller/commands to drive a ros2_control JointGroupEffortController
+    ~/state (std_msgs/Float64MultiArray, out)  the step's internals; ``layout.dim[0].label``
+        names the fields (STATE_FIELDS), so the message describes itself
+Service: ~/reset (std_srvs/Trigger) clears the integral state.
+
+One computation per odometry message, with the reference valid at its stamp: the one with
+the same stamp when it exists (lockstep simulation), else the latest reference carried
+forward to the stamp along its own (v_r, ω_r). With ``reference_sync: exact`` (``auto`` under
+sim time) an odometry message waits for its reference up to ``reference_timeout_s``.
+Odometry that is non-finite or not newer than the last is dropped, counted in ~/state and
+warned about (throttled). No odometry for ``odom_timeout_s`` (steady clock) → one zero-torque
+command and a warning; the integral is frozen, and restarts from zero when odometry returns,
+so S starts at e_v again with no jump from a stale integral.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from twmr_control.controller import (ControllerConfig,
+                                     ControllerState, ControlOutput, control_step,
+                                     controller_config_from_parameters)
+from twmr_control.trajectory import ReferencePoint
+from twmr_sim.errors import ParameterError, TwmrError
+from twmr_sim.plant import NS_PER_S
+from twmr_sim.ros_common import (ACCEPT, ParamInfo, current_values, declare_all,
+                                 packaged_defaults, read_odometry, refuse, run_node)
+from twmr_sim.validation import choice, positive
+
+STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
+                'saturated', 'dropped_nonfinite', 'dropped_stale', 'odom_timeouts')
+REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
+NODE_DEFAULTS: Dict[str, Any] = {'odom_timeout_s': 0.5, 'reference_sync': 'auto',
+                                 'reference_timeout_s': 0.2}  # CONTROLLER_NODE_PARAMETERS
+
+PARAMETERS = {
+    'control_rate_hz': ParamInfo('nominal control rate [Hz]', 1.0, 10000.0, read_only=True),
+    'robot.*': ParamInfo('controller model: robot parameter (Table 1), SI units',
+                         -100.0, 10000.0),
+    'model_scale.*': ParamInfo('factor on the model robot parameter (mismatch studies)',
+                               0.01, 100.0),
+    'gains.*': ParamInfo('KC / ISMC gain (paper §IV)', 0.0, 1.0e6),
+    'law': ParamInfo('ismc | computed_torque | computed_torque_high_gain'),
+    'switching': ParamInfo('sign | sat | tanh'),
+    'boundary_layer': ParamInfo('boundary layer width Φ for sat / tanh', 1e-9, 1.0e3),
+    'torque_limit_nm': ParamInfo('per-wheel torque limit [N·m], 0 = none', 0.0, 1.0e4),
+    'odom_timeout_s': ParamInfo('no odometry this long (steady clock) → zero torque [s]',
+                                0.001, 3600.0),
+    'reference_sync': ParamInfo('auto | exact | extrapolate (see node docstring)'),
+    'reference_timeout_s': ParamInfo('exact sync: longest wait for a matching reference [s]',
+                                     0.0, 60.0),
+}
+WARN_PERIOD_S = 1.0
+
+
+def carry_forward(reference: ReferencePoint, dt: float) -> ReferencePoint:
+    """Move R along its own constant (v_r, ω_r) for dt [s] (dt may be negative)."""
+    x, y, phi, v, omega = reference
+    if abs(omega) < 1e-12:
+        return ReferencePoint(x + v * dt * math.cos(phi), y + v * dt * math.sin(phi), phi,
+                              v, omega)
+    end = phi + omega * dt
+    radius = v / omega
+    return ReferencePoint(x + radius * (math.sin(end) - math.sin(phi)),
+                          y - radius * (math.cos(end) - math.cos(phi)), end, v, omega)
+
+
+def read_reference(msg: Odometry) -> Tuple[int, ReferencePoint]:
+    t_ns, x, y, phi, v, omega = read_odometry(msg)
+    return t_ns, ReferencePoint(x, y, phi, v, omega)
+
+
+class ControllerNode(Node):
+    """Thin ROS wrapper around ``control_step`` (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('controller_node', **kwargs)
+        defaults = packaged_defaults('controller_node', NODE_DEFAULTS)
+        self._names = list(defaults)
+        self._apply(declare_all(self, defaults, PARAMETERS))
+        self.state = ControllerState()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._torque_pub = self.create_publisher(Float64MultiArray, 'wheel_torques', reliable)
+        self._state_pub = self.create_publisher(Float64MultiArray, '~/state', reliable)
+        self.create_subscription(Odometry, 'odom', self._on_odometry, reliable)
+        self.create_subscription(Odometry, 'reference', self._on_reference, latched)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.05, self._check_timeouts, clock=self._steady)
+
+        self._torque_msg = Float64MultiArray()
+        self._state_msg = Float64MultiArray()
+        self._state_msg.layout.dim = [MultiArrayDimension(
+            label=','.join(STATE_FIELDS), size=len(STATE_FIELDS), stride=len(STATE_FIELDS))]
+        self._references: Dict[int, ReferencePoint] = {}
+        self._latest_reference: Optional[Tuple[int, ReferencePoint]] = None
+        self._pending: Optional[Tuple[Tuple[int, float, float, float, float, float], float]] = None
+        self._last_stamp_ns: Optional[int] = None
+        self._last_odom_wall: Optional[float] = None
+        self._timed_out = False
+        self.dropped_nonfinite = 0
+        self.dropped_stale = 0
+        self.odom_timeouts = 0
+        self._last_warning: Dict[str, float] = {}
+        # In-process observers (the ``twmr run`` graph): f(t_ns, measurement, reference, output)
+        self.output_listeners: List[Callable[[int, Tuple[float, ...], ReferencePoint,
+                                              ControlOutput], None]] = []
+
+    # ------------------------------------------------------------ parameters
+    def _validated(self, flat: Dict[str, Any]) -> Tuple[ControllerConfig, Dict[str, Any]]:
+        node_only = {
+            'odom_timeout_s': positive('controller_node.odom_timeout_s', flat['odom_timeout_s']),
+            'reference_sync': choice('controller_node.reference_sync', flat['reference_sync'],
+                                     REFERENCE_SYNC),
+            'reference_timeout_s': float(flat['reference_timeout_s']),
+        }
+        return controller_config_from_parameters(flat), node_only
+
+    def _apply(self, flat: Dict[str, Any]) -> None:
+        try:
+            config, node_only = self._validated(flat)
+        except ParameterError as exc:
+            raise TwmrError(str(exc)) from None
+        self.config = config
+        self._odom_timeout_s = node_only['odom_timeout_s']
+        sync = node_only['reference_sync']
+        if sync == 'auto':
+            sync = 'exact' if self.get_parameter('use_sim_time').value else 'extrapolate'
+        self._exact = sync == 'exact'
+        self._reference_timeout_s = node_only['reference_timeout_s']
+
+    def _on_set_parameters(self, parameters: List[Any]) -> Any:
+        """Live changes: validated as a whole, applied from the next step on."""
+        flat = current_values(self, self._names, parameters)
+        try:
+            self._validated(flat)
+        except ParameterError as exc:
+            return refuse(str(exc))
+        self._apply(flat)
+        return ACCEPT
+
+    # ------------------------------------------------------------ callbacks
+    def _warn(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warning.get(key, -math.inf) >= WARN_PERIOD_S:
+            self._last_warning[key] = now
+            self.get_logger().warning(text)
+
+    def _on_reference(self, msg: Odometry) -> None:
+        t_ns, reference = read_reference(msg)
+        if not all(map(math.isfinite, reference)):
+            self._warn('reference', 'dropped a non-finite reference')
+            return
+        self._references[t_ns] = reference
+        if len(self._references) > 256:
+            for stamp in sorted(self._references)[:128]:
+                del self._references[stamp]
+        if self._latest_reference is None or t_ns >= self._latest_reference[0]:
+            self._latest_reference = (t_ns, reference)
+        if self._pending is not None and (t_ns >= self._pending[0][0]):
+            odometry, _ = self._pending
+            self._pending = None
+            self._compute(odometry)
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        odometry = read_odometry(msg)
+        t_ns = odometry[0]
+        if not all(map(math.isfinite, odometry[1:])):
+            self.dropped_nonfinite += 1
+            self._warn('nonfinite', f'dropped odometry with non-finite values at t = '
+                                    f'{t_ns * 1e-9:.3f} s ({self.dropped_nonfinite} so far)')
+            return
+        if self._last_stamp_ns is not None and t_ns <= self._last_stamp_ns:
+            self.dropped_stale += 1
+            self._warn('stale', f'dropped odometry stamped {t_ns * 1e-9:.3f} s, not newer than '
+                                f'{self._last_stamp_ns * 1e-9:.3f} s ({self.dropped_stale} so far)')
+            return
+        self._last_odom_wall = time.monotonic()
+        if self._timed_out:
+            self._timed_out = False
+            self.state.reset()
+            self.get_logger().info('odometry is back: integral restarted from zero')
+        if self._exact and t_ns not in self._references:
+            self._pending = (odometry, time.monotonic())  # wait for the matching reference
+            return
+        self._compute(odometry)
+
+    def _reference_at(self, t_ns: int) -> Optional[ReferencePoint]:
+        exact = self._references.get(t_ns)
+        if exact is not None:
+            return exact
+        if self._latest_reference is None:
+            return None
+        stamp, reference = self._latest_reference
+        return carry_forward(reference, (t_ns - stamp) / NS_PER_S)
+
+    def _compute(self, odometry: Tuple[int, float, float, float, float, float]) -> None:
+        t_ns, x, y, phi, v, omega = odometry
+        reference = self._reference_at(t_ns)
+        if reference is None:
+            self._pending = (odometry, time.monotonic())
+            self._warn('noref', 'odometry received but no reference yet; waiting')
+            return
+        self._last_stamp_ns = t_ns
+        t = t_ns * 1e-9
+        output = control_step(self.state, self.config, t, x, y, phi, v, omega, *reference)
+        tau_r, tau_l = output.tau_r, output.tau_l
+        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):  # never publish NaN/Inf
+            self.dropped_nonfinite += 1
+            self.state.reset()
+            self._warn('nonfinite_out', 'control law gave a non-finite torque; sent zero')
+            tau_r = tau_l = 0.0
+        self._torque_msg.data = [tau_r, tau_l]
+        self._torque_pub.publish(self._torque_msg)
+        self._state_msg.data = [t, output.e1, output.e2, output.e3, output.v_d, output.omega_d,
+                                output.e_v1, output.e_v2, output.s1, output.s2, output.u1,
+                                output.u2, float(output.saturated), float(self.dropped_nonfinite),
+                                float(self.dropped_stale), float(self.odom_timeouts)]
+        self._state_pub.publish(self._state_msg)
+        for listener in self.output_listeners:
+            listener(t_ns, odometry[1:], reference, output)
+
+    def _check_timeouts(self) -> None:
+        now = time.monotonic()
+        if self._pending is not None and now - self._pending[1] > self._reference_timeout_s \
+                and self._latest_reference is not None:
+            odometry, _ = self._pending
+            self._pending = None
+            self._warn('refwait', 'no reference with the odometry stamp; carried the latest '
+                                  'forward')
+            self._compute(odometry)
+        if (self._last_odom_wall is not None and not self._timed_out
+                and now - self._last_odom_wall > self._odom_timeout_s):
+            self._timed_out = True
+            self.odom_timeouts += 1
+            self._torque_msg.data = [0.0, 0.0]
+            self._torque_pub.publish(self._torque_msg)
+            self.get_logger().warning(
+                f'no odometry for {self._odom_timeout_s:g} s: sent zero torque, integral frozen')
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
+        self.state.reset()
+        response.success = True
+        response.message = 'integral state cleared'
+        return response
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    return run_node(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

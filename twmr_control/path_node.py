@@ -1,0 +1,114 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``path_node``: publishes the reference trajectory.
+
+Topics:
+    path (nav_msgs/Path, transient local)   the whole path once, for RViz / Foxglove
+    reference (nav_msgs/Odometry, transient local, depth 10)
+        R = (x_r, y_r, φ_r) in ``frame_id`` and (v_r, ω_r) in the twist, stamped
+
+``reference`` is published at the control period on the node's clock, and once at start.
+Under sim time the trajectory's t = 0 is sim time 0, and the node publishes from its own
+/clock subscription whenever the clock reaches the next period, stamped with the clock
+time: so for every odometry stamp t_k of a lockstep plant a reference stamped t_k exists.
+(A sim-time timer would do the same one executor wake-up later.) On wall time a timer
+publishes, and t = 0 is the moment the node started.
+"""
+from __future__ import annotations
+
+from typing import Any, List, Optional
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from twmr_control.trajectory import Trajectory, trajectory_from_parameters
+from twmr_sim.errors import ParameterError, TwmrError
+from twmr_sim.plant import period_ns
+from twmr_sim.ros_common import (ParamInfo, declare_all, fill_odometry, packaged_defaults,
+                                 run_node, stamp_to_ns, yaw_to_quaternion)
+
+NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05}
+PARAMETERS = {
+    'control_rate_hz': ParamInfo('reference publishing rate [Hz]', 1.0, 10000.0, read_only=True),
+    'robot.*': ParamInfo('robot parameter (unused here)', read_only=True),
+    'start.*': ParamInfo('start pose of R: x, y [m], phi_deg [deg]', -1e6, 1e6, read_only=True),
+    'speed_mps': ParamInfo('constant reference speed v_r [m/s]', 1e-6, 100.0, read_only=True),
+    'segments': ParamInfo('path: "line LENGTH_M" / "arc RADIUS_M ANGLE_DEG" (left > 0)',
+                          read_only=True),
+    'frame_id': ParamInfo('frame of the reference and the path', read_only=True),
+    'path_spacing_m': ParamInfo('spacing of the poses in nav_msgs/Path [m]', 1e-4, 100.0,
+                                read_only=True),
+}
+
+
+class PathNode(Node):
+    """Publishes ``Trajectory.sample`` (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('path_node', **kwargs)
+        flat = declare_all(self, packaged_defaults('path_node', NODE_DEFAULTS), PARAMETERS)
+        try:
+            self.trajectory: Trajectory = trajectory_from_parameters(flat)
+            period = period_ns(flat.get('control_rate_hz', 100.0), 'path_node.control_rate_hz')
+        except ParameterError as exc:
+            raise TwmrError(str(exc)) from None
+        self._frame = str(flat['frame_id'])
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._reference_pub = self.create_publisher(Odometry, 'reference', latched)
+        path_pub = self.create_publisher(Path, 'path', QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        path_pub.publish(self._path_message(float(flat['path_spacing_m'])))
+        sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._origin_ns = 0 if sim_time else self.get_clock().now().nanoseconds
+        self._msg = Odometry()
+        self._msg.header.frame_id = self._frame
+        self._msg.child_frame_id = 'reference'
+        self._last_ns: Optional[int] = None
+        self._period_ns = period
+        self.publish_reference(self.get_clock().now().nanoseconds)
+        if sim_time:
+            self.create_subscription(ClockMsg, '/clock', self._on_clock, QoSProfile(
+                depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        else:
+            self.create_timer(period * 1e-9, lambda: self.publish_reference(
+                self.get_clock().now().nanoseconds))
+
+    def _path_message(self, spacing: float) -> Path:
+        path = Path()
+        path.header.frame_id = self._frame
+        for x, y, phi in self.trajectory.poses(spacing):
+            pose = PoseStamped()
+            pose.header.frame_id = self._frame
+            pose.pose.position.x = x
+            pose.pose.position.y = y
+            yaw_to_quaternion(pose.pose.orientation, phi)
+            path.poses.append(pose)
+        return path
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        now_ns = stamp_to_ns(msg.clock)
+        if self._last_ns is None or now_ns >= self._last_ns + self._period_ns \
+                or now_ns < self._last_ns:  # a clock jump back (a bag looping) restarts
+            self.publish_reference(now_ns)
+
+    def publish_reference(self, now_ns: int) -> None:
+        """Publish R at clock time ``now_ns`` [ns]."""
+        self._last_ns = now_ns
+        t_ns = now_ns - self._origin_ns
+        reference = self.trajectory.sample(t_ns * 1e-9)
+        fill_odometry(self._msg, now_ns, *reference)
+        self._reference_pub.publish(self._msg)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    return run_node(PathNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,16 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""rosbag2-format (MCAP storage) bags without rosbag2: reader, recorder, player.
+
+Modules:
+    reader: open a bag directory or a lone ``.mcap`` file, iterate messages in time order
+        (no rclpy).
+    recorder: ``BagWriter``, the rosbag2 bag writer (metadata version 9, MCAP storage,
+        bounded loss after SIGKILL, optional splitting) (no rclpy).
+    recorder_node: ``RecorderNode``, the rclpy node that records topics into a ``BagWriter``.
+    player: playback timing and QoS choices (no rclpy).
+    player_node: ``PlayerNode`` and ``play_bag``, which publish a bag with its original timing.
+    cli: the ``twmr record`` and ``twmr play`` sub-commands.
+
+Importing this package imports nothing from ROS.
+"""

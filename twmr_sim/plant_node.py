@@ -1,0 +1,227 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``plant_node``: the simulated robot. Integrates ``Plant`` and publishes what a robot
+driver would, plus the truth and the simulation clock.
+
+Topics (relative names):
+    wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m]
+    odom (nav_msgs/Odometry, out)          pose of M in odom, twist in base_link; stamp = time
+                                           of the state
+    ground_truth (nav_msgs/Odometry, out)  the true state (odom may carry noise or latency)
+    joint_states (sensor_msgs/JointState, out)  right/left_wheel_joint: angle, speed, torque
+    /clock (rosgraph_msgs/Clock, out)      sim time
+
+Lockstep (default): publish the state at t_k, wait for exactly one torque reply, integrate to
+t_(k+1), repeat — deterministic and as fast as the graph allows. It starts once ``odom`` has
+a subscriber and ``wheel_torques`` a publisher, never advances on its own, and says so once a
+second while it waits. Free-running: steps on a steady timer at ``real_time_factor``; a torque
+older than ``command_timeout_s`` (sim time) is replaced by the timeout action.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from twmr_sim.dynamics import State
+from twmr_sim.errors import ParameterError, TwmrError
+from twmr_sim.plant import Plant, period_ns, plant_config_from_parameters
+from twmr_sim.ros_common import (ParamInfo, declare_all, fill_odometry, ns_to_stamp,
+                                 packaged_defaults, run_node)
+from twmr_sim.validation import choice, non_negative, positive
+
+NODE_DEFAULTS: Dict[str, Any] = {
+    'lockstep': True, 'real_time_factor': 1.0, 'command_timeout_s': 0.5,
+    'timeout_action': 'zero', 'frame_id': 'odom', 'child_frame_id': 'base_link',
+    'duration_s': 0.0,
+}
+PARAMETERS = {
+    'control_rate_hz': ParamInfo('control period the plant holds each torque [Hz]',
+                                 1.0, 10000.0, read_only=True),
+    'rate_hz': ParamInfo('RK4 integration rate [Hz]', 1.0, 1.0e6, read_only=True),
+    'robot.*': ParamInfo('true robot parameter (Table 1), SI units', -100.0, 10000.0,
+                         read_only=True),
+    'initial_pose.*': ParamInfo('start pose of M: x, y [m], phi_deg [deg]; at rest',
+                                -1e6, 1e6, read_only=True),
+    'disturbance.kind': ParamInfo('none | constant | sinusoid | step', read_only=True),
+    'disturbance.*': ParamInfo('disturbance f(t) [m/s², rad/s²] (see twmr_sim.disturbance)',
+                               -1e6, 1e6, read_only=True),
+    'torque_limit_nm': ParamInfo('actuator limit per wheel [N·m], 0 = none', 0.0, 1e4,
+                                 read_only=True),
+    'wheel_friction': ParamInfo('viscous wheel friction [N·m·s/rad]', 0.0, 1e4,
+                                read_only=True),
+    'lockstep': ParamInfo('wait for one torque reply per control period', read_only=True),
+    'real_time_factor': ParamInfo('free-running: sim seconds per wall second', 1e-3, 1e3,
+                                  read_only=True),
+    'command_timeout_s': ParamInfo('free-running: a torque older than this is replaced [s]',
+                                   1e-3, 3600.0, read_only=True),
+    'timeout_action': ParamInfo('zero | brake: what the motor driver does on timeout',
+                                read_only=True),
+    'duration_s': ParamInfo('stop advancing at this sim time [s]; 0 = run forever', 0.0, 1e9,
+                            read_only=True),
+    'frame_id': ParamInfo('odometry frame', read_only=True),
+    'child_frame_id': ParamInfo('body frame', read_only=True),
+}
+WAIT_REPORT_S = 1.0
+
+
+class PlantNode(Node):
+    """Thin ROS wrapper around ``Plant`` (module docstring)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant_node', **kwargs)
+        defaults = packaged_defaults('plant_node', NODE_DEFAULTS)
+        flat = declare_all(self, defaults, PARAMETERS)
+        try:
+            self.plant = Plant(plant_config_from_parameters(flat))
+            self._period_ns = period_ns(flat['control_rate_hz'], 'plant_node.control_rate_hz')
+            if self._period_ns % self.plant.config.step_ns:
+                raise ParameterError('plant_node.control_rate_hz: the control period must be '
+                                     'a whole number of plant steps (rate_hz)')
+            self._lockstep = bool(flat['lockstep'])
+            rtf = positive('plant_node.real_time_factor', flat['real_time_factor'])
+            self._command_timeout_ns = round(1e9 * positive(
+                'plant_node.command_timeout_s', flat['command_timeout_s']))
+            self._end_ns = round(1e9 * non_negative('plant_node.duration_s', flat['duration_s']))
+            self._timeout_action = choice('plant_node.timeout_action', flat['timeout_action'],
+                                          ('zero', 'brake'))
+        except ParameterError as exc:
+            raise TwmrError(str(exc)) from None
+
+        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                              reliability=ReliabilityPolicy.RELIABLE)
+        self._clock_pub = self.create_publisher(ClockMsg, '/clock', reliable)
+        self._odom_pub = self.create_publisher(Odometry, 'odom', reliable)
+        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', reliable)
+        self._joints_pub = self.create_publisher(JointState, 'joint_states', reliable)
+        self._torque_sub = self.create_subscription(Float64MultiArray, 'wheel_torques',
+                                                    self._on_torque, reliable)
+        self._clock_msg = ClockMsg()
+        self._odom_msg = Odometry()
+        self._truth_msg = Odometry()
+        for msg in (self._odom_msg, self._truth_msg):
+            msg.header.frame_id = str(flat['frame_id'])
+            msg.child_frame_id = str(flat['child_frame_id'])
+        self._joints_msg = JointState()
+        self._joints_msg.name = ['right_wheel_joint', 'left_wheel_joint']
+
+        self.refused_commands = 0
+        self.steps = 0
+        self._command: Tuple[float, float] = (0.0, 0.0)
+        self._command_ns: Optional[int] = None
+        self._waiting_since: Optional[float] = None
+        self._started = False
+        self._last_warning = -math.inf
+        # In-process observers (``twmr run``): f(t_ns, true state, applied torque) per publish.
+        self.state_listeners: List[Callable[[int, State, Tuple[float, float]], None]] = []
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(WAIT_REPORT_S, self._report_waiting, clock=steady)
+        if self._lockstep:
+            self._start_timer = self.create_timer(0.02, self._start_when_connected, clock=steady)
+        else:
+            self.create_timer(self._period_ns * 1e-9 / rtf, self._free_running_step, clock=steady)
+            self._publish_state()
+
+    # ------------------------------------------------------------ publishing
+    def _publish_state(self) -> None:
+        t_ns = self.plant.t_ns
+        x, y, phi, v, omega, theta_r, theta_l = state = self.plant.state
+        ns_to_stamp(self._clock_msg.clock, t_ns)
+        self._clock_pub.publish(self._clock_msg)
+        self._truth_pub.publish(fill_odometry(self._truth_msg, t_ns, x, y, phi, v, omega))
+        self._odom_pub.publish(fill_odometry(self._odom_msg, t_ns, x, y, phi, v, omega))
+        joints = self._joints_msg
+        ns_to_stamp(joints.header.stamp, t_ns)
+        robot = self.plant.config.robot
+        joints.position = [theta_r, theta_l]
+        joints.velocity = [(v + robot.b * omega) / robot.r, (v - robot.b * omega) / robot.r]
+        joints.effort = list(self.plant.applied_torque)
+        self._joints_pub.publish(joints)
+        for listener in self.state_listeners:
+            listener(t_ns, state, self.plant.applied_torque)
+        self._waiting_since = time.monotonic()
+
+    def _start_when_connected(self) -> None:
+        if self._started:
+            return
+        if (self._odom_pub.get_subscription_count() < 1
+                or self.count_publishers(self._torque_sub.topic_name) < 1):
+            return
+        self._started = True
+        self._start_timer.cancel()
+        self._publish_state()
+
+    def _report_waiting(self) -> None:
+        if not self._lockstep:
+            return
+        if not self._started:
+            self.get_logger().info(
+                f'lockstep: waiting for a subscriber on {self._odom_pub.topic_name} '
+                f'({self._odom_pub.get_subscription_count()} now) and a publisher on '
+                f'{self._torque_sub.topic_name} '
+                f'({self.count_publishers(self._torque_sub.topic_name)} now)')
+        elif self._waiting_since is not None and \
+                time.monotonic() - self._waiting_since >= WAIT_REPORT_S:
+            self.get_logger().info(f'lockstep: waiting for the wheel_torques reply to '
+                                   f't = {self.plant.t:.3f} s; not advancing')
+
+    # ------------------------------------------------------------ commands
+    def _valid_command(self, msg: Float64MultiArray) -> Optional[Tuple[float, float]]:
+        data = msg.data
+        if len(data) != 2 or not (math.isfinite(data[0]) and math.isfinite(data[1])):
+            self.refused_commands += 1
+            now = time.monotonic()
+            if now - self._last_warning >= 1.0:
+                self._last_warning = now
+                self.get_logger().warning(
+                    f'refused wheel_torques {list(data)!r}: expected 2 finite values '
+                    f'[tau_right, tau_left] in N·m ({self.refused_commands} refused so far)')
+            return None
+        return float(data[0]), float(data[1])
+
+    def _on_torque(self, msg: Float64MultiArray) -> None:
+        command = self._valid_command(msg)
+        if command is None:
+            return
+        if not self._lockstep:
+            self._command, self._command_ns = command, self.plant.t_ns
+            return
+        if not self._started or self._waiting_since is None:
+            return  # not a reply to a published state
+        self._waiting_since = None
+        if self.finished:
+            return
+        self.plant.advance(command[0], command[1], self._period_ns)
+        self.steps += 1
+        self._publish_state()
+
+    @property
+    def finished(self) -> bool:
+        """True once ``duration_s`` (if set) is reached: the plant then stays where it is."""
+        return 0 < self._end_ns <= self.plant.t_ns
+
+    def _free_running_step(self) -> None:
+        if self.finished:
+            return
+        fresh = (self._command_ns is not None
+                 and self.plant.t_ns - self._command_ns <= self._command_timeout_ns)
+        tau_r, tau_l = self._command if fresh else (0.0, 0.0)
+        self.plant.advance(tau_r, tau_l, self._period_ns)
+        self.steps += 1
+        self._publish_state()
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

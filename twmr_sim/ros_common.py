@@ -1,0 +1,195 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""What the three nodes share: parameter declaration from one table, message conversions,
+and the ``main()`` pattern. Conversions only; no control or simulation logic lives here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import sys
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from twmr_sim.errors import TwmrError
+from twmr_sim.parameters import Flat, node_parameters, read_parameter_file, paper_config_path
+from twmr_sim.plant import NS_PER_S
+
+# ---------------------------------------------------------------- parameters
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """How a parameter is declared: description, optional [low, high] range, read-only."""
+
+    description: str
+    low: Optional[float] = None
+    high: Optional[float] = None
+    read_only: bool = False
+
+
+def _info_for(name: str, table: Mapping[str, ParamInfo]) -> ParamInfo:
+    if name in table:
+        return table[name]
+    for key, info in table.items():  # 'robot.*' style groups
+        if key.endswith('.*') and name.startswith(key[:-1]):
+            return info
+    return ParamInfo(name)
+
+
+def _descriptor(name: str, value: Any, info: ParamInfo) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(name=name, description=info.description,
+                                     read_only=info.read_only)
+    if info.low is not None and isinstance(value, float):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(info.low), to_value=float(info.high), step=0.0)]
+    elif info.low is not None and isinstance(value, int) and not isinstance(value, bool):
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(info.low), to_value=int(info.high), step=0)]
+    return descriptor
+
+
+def packaged_defaults(node_name: str, extra: Mapping[str, Any]) -> Flat:
+    """A node's defaults: its section (and ``/**``) of the installed config/paper.yaml,
+    plus the node-only parameters in ``extra`` (not paper numbers)."""
+    flat = dict(extra)
+    flat.update(node_parameters(read_parameter_file(paper_config_path()), node_name))
+    flat.pop('use_sim_time', None)  # rclpy declares it itself
+    return flat
+
+
+def declare_all(node: Node, defaults: Mapping[str, Any],
+                table: Mapping[str, ParamInfo]) -> Flat:
+    """Declare every parameter (with descriptor) and return the values in force.
+
+    Raises TwmrError with a one-line reason when an override from ``--params-file`` or
+    ``-p`` has the wrong type or is out of range.
+    """
+    for name, value in defaults.items():
+        info = _info_for(name, table)
+        try:
+            node.declare_parameter(name, value, _descriptor(name, value, info))
+        except InvalidParameterTypeException:
+            kind = type(value).__name__ if not isinstance(value, list) else 'array'
+            raise TwmrError(f'{node.get_name()}.{name}: expected a {kind} like {value!r}') \
+                from None
+        except (InvalidParameterValueException, ParameterException) as exc:
+            raise TwmrError(f'{node.get_name()}.{name}: {exc}'.splitlines()[0]) from None
+    # rclpy ignores overrides nobody declares; a typo in a parameter file must not pass.
+    unknown = sorted(set(getattr(node, '_parameter_overrides', {})) - set(defaults)
+                     - {'use_sim_time', 'start_type_description_service'})
+    if unknown:
+        raise TwmrError(f'{node.get_name()}: unknown parameter(s) {", ".join(unknown)}')
+    return current_values(node, defaults)
+
+
+def current_values(node: Node, names: Sequence[str],
+                   changes: Sequence[Parameter] = ()) -> Flat:
+    """The declared values, with ``changes`` (a pending set-parameters request) applied."""
+    flat = {name: node.get_parameter(name).value for name in names}
+    for parameter in changes:
+        flat[parameter.name] = parameter.value
+    return flat
+
+
+def refuse(reason: str) -> SetParametersResult:
+    return SetParametersResult(successful=False, reason=reason)
+
+
+ACCEPT = SetParametersResult(successful=True)
+
+# ---------------------------------------------------------------- messages
+
+
+def ns_to_stamp(stamp: Any, t_ns: int) -> None:
+    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
+    stamp.sec, stamp.nanosec = divmod(t_ns, NS_PER_S)
+
+
+def stamp_to_ns(stamp: Any) -> int:
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def yaw_to_quaternion(orientation: Any, yaw: float) -> None:
+    """Heading φ [rad] about z into a geometry_msgs/Quaternion in place."""
+    half = 0.5 * yaw
+    orientation.x = 0.0
+    orientation.y = 0.0
+    orientation.z = math.sin(half)
+    orientation.w = math.cos(half)
+
+
+def quaternion_to_yaw(orientation: Any) -> float:
+    """Heading φ [rad] of a geometry_msgs/Quaternion (planar robot: rotation about z)."""
+    q = orientation
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def fill_odometry(msg: Any, t_ns: int, x: float, y: float, phi: float, v: float,
+                  omega: float) -> Any:
+    """nav_msgs/Odometry: pose of M in ``header.frame_id``, twist (v, ω) in the body frame."""
+    ns_to_stamp(msg.header.stamp, t_ns)
+    pose = msg.pose.pose
+    pose.position.x = x
+    pose.position.y = y
+    yaw_to_quaternion(pose.orientation, phi)
+    msg.twist.twist.linear.x = v
+    msg.twist.twist.angular.z = omega
+    return msg
+
+
+def read_odometry(msg: Any) -> Tuple[int, float, float, float, float, float]:
+    """(t [ns], x, y, φ, v, ω) from nav_msgs/Odometry."""
+    pose = msg.pose.pose
+    return (stamp_to_ns(msg.header.stamp), pose.position.x, pose.position.y,
+            quaternion_to_yaw(pose.orientation), msg.twist.twist.linear.x,
+            msg.twist.twist.angular.z)
+
+
+def diagonal_covariance(variances: Sequence[float]) -> List[float]:
+    """A 6×6 row-major covariance with the given diagonal."""
+    covariance = [0.0] * 36
+    for i, variance in enumerate(variances):
+        covariance[7 * i] = float(variance)
+    return covariance
+
+# ---------------------------------------------------------------- main()
+
+
+def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
+    """init → build node → spin → clean shutdown; exit 0 on SIGINT, 1 on bad parameters."""
+    rclpy.init(args=sys.argv if args is None else args)
+    node: Optional[Node] = None
+    try:
+        try:
+            node = factory()
+        except TwmrError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 1
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        finally:
+            executor.shutdown()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def topic_names(node: Node) -> Dict[str, str]:
+    """Resolved names of the contract topics, for log lines."""
+    return {name: node.resolve_topic_name(name) for name in
+            ('odom', 'ground_truth', 'joint_states', 'reference', 'path', 'wheel_torques')}
