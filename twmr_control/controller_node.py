@@ -28,7 +28,6 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
@@ -39,8 +38,8 @@ from twmr_control.controller import (ControllerConfig,
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.plant import NS_PER_S
-from twmr_sim.ros_common import (ACCEPT, ParamInfo, current_values, declare_all,
-                                 packaged_defaults, read_odometry, refuse, run_node)
+from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, packaged_defaults,
+                                 ParamInfo, read_odometry, refuse, run_node, TwmrNode)
 from twmr_sim.validation import choice, positive
 
 STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
@@ -86,7 +85,7 @@ def read_reference(msg: Odometry) -> Tuple[int, ReferencePoint]:
     return t_ns, ReferencePoint(x, y, phi, v, omega)
 
 
-class ControllerNode(Node):
+class ControllerNode(TwmrNode):
     """Thin ROS wrapper around ``control_step`` (module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -102,10 +101,10 @@ class ControllerNode(Node):
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._torque_pub = self.create_publisher(Float64MultiArray, 'wheel_torques', reliable)
-        self._state_pub = self.create_publisher(Float64MultiArray, '~/state', reliable)
-        self.create_subscription(Odometry, 'odom', self._on_odometry, reliable)
-        self.create_subscription(Odometry, 'reference', self._on_reference, latched)
+        self._torque_pub = self.publisher(Float64MultiArray, 'wheel_torques', reliable)
+        self._state_pub = self.publisher(Float64MultiArray, '~/state', reliable)
+        self.subscription(Odometry, 'odom', self._on_odometry, reliable)
+        self.subscription(Odometry, 'reference', self._on_reference, latched)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self._check_timeouts, clock=self._steady)
@@ -194,8 +193,9 @@ class ControllerNode(Node):
             return
         if self._last_stamp_ns is not None and t_ns <= self._last_stamp_ns:
             self.dropped_stale += 1
-            self._warn('stale', f'dropped odometry stamped {t_ns * 1e-9:.3f} s, not newer than '
-                                f'{self._last_stamp_ns * 1e-9:.3f} s ({self.dropped_stale} so far)')
+            self._warn('stale', f'dropped odometry stamped {t_ns * 1e-9:.3f} s, not newer '
+                                f'than {self._last_stamp_ns * 1e-9:.3f} s '
+                                f'({self.dropped_stale} so far)')
             return
         self._last_odom_wall = time.monotonic()
         if self._timed_out:

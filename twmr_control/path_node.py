@@ -20,15 +20,14 @@ from typing import Any, List, Optional
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from twmr_control.trajectory import Trajectory, trajectory_from_parameters
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.plant import period_ns
-from twmr_sim.ros_common import (ParamInfo, declare_all, fill_odometry, packaged_defaults,
-                                 run_node, stamp_to_ns, yaw_to_quaternion)
+from twmr_sim.ros_common import (declare_all, fill_odometry, packaged_defaults, ParamInfo,
+                                 run_node, stamp_to_ns, TwmrNode, yaw_to_quaternion)
 
 NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05}
 PARAMETERS = {
@@ -44,7 +43,7 @@ PARAMETERS = {
 }
 
 
-class PathNode(Node):
+class PathNode(TwmrNode):
     """Publishes ``Trajectory.sample`` (module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -59,8 +58,8 @@ class PathNode(Node):
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._reference_pub = self.create_publisher(Odometry, 'reference', latched)
-        path_pub = self.create_publisher(Path, 'path', QoSProfile(
+        self._reference_pub = self.publisher(Odometry, 'reference', latched)
+        path_pub = self.publisher(Path, 'path', QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         path_pub.publish(self._path_message(float(flat['path_spacing_m'])))
@@ -73,7 +72,7 @@ class PathNode(Node):
         self._period_ns = period
         self.publish_reference(self.get_clock().now().nanoseconds)
         if sim_time:
-            self.create_subscription(ClockMsg, '/clock', self._on_clock, QoSProfile(
+            self.subscription(ClockMsg, '/clock', self._on_clock, QoSProfile(
                 depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
         else:
             self.create_timer(period * 1e-9, lambda: self.publish_reference(

@@ -73,7 +73,7 @@ class InProcessGraph:
         self.scenario = scenario
         sim = {'use_sim_time': True}
         duration = scenario.steps * scenario.control_period_ns * 1e-9
-        common = dict(context=context, namespace=namespace)
+        common = dict(context=context, namespace=namespace, qos_event_warnings=False)
         self.plant = PlantNode(parameter_overrides=_overrides(
             scenario, 'plant_node', {**sim, 'lockstep': True, 'duration_s': duration}), **common)
         self.path = PathNode(parameter_overrides=_overrides(scenario, 'path_node', sim), **common)

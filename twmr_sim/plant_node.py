@@ -25,7 +25,6 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -34,8 +33,8 @@ from std_msgs.msg import Float64MultiArray
 from twmr_sim.dynamics import State
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.plant import Plant, period_ns, plant_config_from_parameters
-from twmr_sim.ros_common import (ParamInfo, declare_all, fill_odometry, ns_to_stamp,
-                                 packaged_defaults, run_node)
+from twmr_sim.ros_common import (declare_all, fill_odometry, ns_to_stamp, packaged_defaults,
+                                 ParamInfo, run_node, TwmrNode)
 from twmr_sim.validation import choice, non_negative, positive
 
 NODE_DEFAULTS: Dict[str, Any] = {
@@ -73,7 +72,7 @@ PARAMETERS = {
 WAIT_REPORT_S = 1.0
 
 
-class PlantNode(Node):
+class PlantNode(TwmrNode):
     """Thin ROS wrapper around ``Plant`` (module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
@@ -98,11 +97,11 @@ class PlantNode(Node):
 
         reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                               reliability=ReliabilityPolicy.RELIABLE)
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', reliable)
-        self._odom_pub = self.create_publisher(Odometry, 'odom', reliable)
-        self._truth_pub = self.create_publisher(Odometry, 'ground_truth', reliable)
-        self._joints_pub = self.create_publisher(JointState, 'joint_states', reliable)
-        self._torque_sub = self.create_subscription(Float64MultiArray, 'wheel_torques',
+        self._clock_pub = self.publisher(ClockMsg, '/clock', reliable)
+        self._odom_pub = self.publisher(Odometry, 'odom', reliable)
+        self._truth_pub = self.publisher(Odometry, 'ground_truth', reliable)
+        self._joints_pub = self.publisher(JointState, 'joint_states', reliable)
+        self._torque_sub = self.subscription(Float64MultiArray, 'wheel_torques',
                                                     self._on_torque, reliable)
         self._clock_msg = ClockMsg()
         self._odom_msg = Odometry()

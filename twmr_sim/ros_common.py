@@ -16,12 +16,40 @@ import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from twmr_sim.errors import TwmrError
 from twmr_sim.parameters import Flat, node_parameters, read_parameter_file, paper_config_path
 from twmr_sim.plant import NS_PER_S
+
+# ---------------------------------------------------------------- nodes
+
+
+class TwmrNode(Node):
+    """A node whose endpoints can go without rclpy's default QoS-event handlers.
+
+    The defaults warn about incompatible QoS, which a user wiring a real robot wants, but
+    each handler is one more waitable that a SingleThreadedExecutor rebuilds into its wait
+    set on every wake-up: the in-process graph, whose endpoints are known to match, runs
+    about 1.6× faster without them (``qos_event_warnings=False``).
+    """
+
+    def __init__(self, name: str, *, qos_event_warnings: bool = True, **kwargs: Any) -> None:
+        super().__init__(name, **kwargs)
+        self._events = qos_event_warnings
+
+    def publisher(self, msg_type: Any, topic: str, qos: Any) -> Any:
+        extra = {} if self._events else {
+            'event_callbacks': PublisherEventCallbacks(use_default_callbacks=False)}
+        return self.create_publisher(msg_type, topic, qos, **extra)
+
+    def subscription(self, msg_type: Any, topic: str, callback: Any, qos: Any) -> Any:
+        extra = {} if self._events else {
+            'event_callbacks': SubscriptionEventCallbacks(use_default_callbacks=False)}
+        return self.create_subscription(msg_type, topic, callback, qos, **extra)
+
 
 # ---------------------------------------------------------------- parameters
 

@@ -45,8 +45,8 @@ def scenario_path(name_or_file: Union[str, Path]) -> Path:
         return Path(text)
     path = scenario_dir() / f'{text}.yaml'
     if not path.is_file():
-        raise ParameterError(f'scenario {text!r}: no such scenario in config/scenarios; available: '
-                             f'{", ".join(available_scenarios()) or "none"}')
+        raise ParameterError(f'scenario {text!r}: no such scenario in config/scenarios; '
+                             f'available: {", ".join(available_scenarios()) or "none"}')
     return path
 
 

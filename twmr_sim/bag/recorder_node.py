@@ -185,7 +185,7 @@ class RecorderNode(Node):
                    discovery_period: float) -> None:
         self._recorded: dict[str, _Recorded] = {}
         self._ignored: set[str] = set()
-        self._timers: list[Any] = []
+        self._own_timers: list[Any] = []
         string, string_array = ParameterType.PARAMETER_STRING, \
             ParameterType.PARAMETER_STRING_ARRAY
         boolean, integer, double = ParameterType.PARAMETER_BOOL, \
@@ -229,7 +229,7 @@ class RecorderNode(Node):
         self._writer = BagWriter(self.bag_path, self.writer_options)
         self._writer.open()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._timers = [
+        self._own_timers = [
             self.create_timer(float(period), self.scan, clock=steady),
             self.create_timer(self.writer_options.flush_period / 4.0,
                               self._writer.flush_if_due, clock=steady),
@@ -375,9 +375,9 @@ class RecorderNode(Node):
             if record.subscription is not None:
                 self.destroy_subscription(record.subscription)
                 record.subscription = None
-        for timer in self._timers:
+        for timer in self._own_timers:
             self.destroy_timer(timer)
-        self._timers = []
+        self._own_timers = []
         self._writer.close()
 
     def destroy_node(self) -> None:
