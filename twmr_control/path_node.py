@@ -11,8 +11,10 @@ Topics:
 Under sim time the trajectory's t = 0 is sim time 0, and the node publishes from its own
 /clock subscription whenever the clock reaches the next period, stamped with the clock
 time: so for every odometry stamp t_k of a lockstep plant a reference stamped t_k exists.
-(A sim-time timer would do the same one executor wake-up later.) On wall time a timer
-publishes, and t = 0 is the moment the node started.
+It listens through a jump callback on its own sim-time clock, which runs inside the
+/clock callback (a sim-time timer would publish one executor wake-up later, a second /clock
+subscription would cost one more message per step). On wall time a timer publishes, and
+t = 0 is the moment the node started.
 """
 from __future__ import annotations
 
@@ -20,14 +22,15 @@ from typing import Any, List, Optional
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.clock import JumpThreshold
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock as ClockMsg
 
 from twmr_control.trajectory import Trajectory, trajectory_from_parameters
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.plant import period_ns
 from twmr_sim.ros_common import (declare_all, fill_odometry, packaged_defaults, ParamInfo,
-                                 run_node, stamp_to_ns, TwmrNode, yaw_to_quaternion)
+                                 run_node, TwmrNode, yaw_to_quaternion)
 
 NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05}
 PARAMETERS = {
@@ -72,8 +75,10 @@ class PathNode(TwmrNode):
         self._period_ns = period
         self.publish_reference(self.get_clock().now().nanoseconds)
         if sim_time:
-            self.subscription(ClockMsg, '/clock', self._on_clock, QoSProfile(
-                depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+            self._jump_handle = self.get_clock().create_jump_callback(
+                JumpThreshold(min_forward=Duration(nanoseconds=1),
+                              min_backward=Duration(nanoseconds=-1), on_clock_change=True),
+                post_callback=self._on_clock_jump)
         else:
             self.create_timer(period * 1e-9, lambda: self.publish_reference(
                 self.get_clock().now().nanoseconds))
@@ -90,8 +95,8 @@ class PathNode(TwmrNode):
             path.poses.append(pose)
         return path
 
-    def _on_clock(self, msg: ClockMsg) -> None:
-        now_ns = stamp_to_ns(msg.clock)
+    def _on_clock_jump(self, jump: Any) -> None:
+        now_ns = self.get_clock().now().nanoseconds
         if self._last_ns is None or now_ns >= self._last_ns + self._period_ns \
                 or now_ns < self._last_ns:  # a clock jump back (a bag looping) restarts
             self.publish_reference(now_ns)

@@ -50,12 +50,16 @@ class RunMonitor:
         self._truth: Dict[int, State] = {}
         self._last_ns = steps * period_ns
         self.done = False
+        self.first_output_at: Optional[float] = None  # perf_counter at t = 0 [s]
+        self.first_output_cpu: Optional[float] = None
 
     def on_state(self, t_ns: int, state: State, applied: Tuple[float, float]) -> None:
         self._truth[t_ns] = state
 
     def on_output(self, t_ns: int, measured: Tuple[float, ...], reference: ReferencePoint,
                   output: ControlOutput) -> None:
+        if self.first_output_at is None:
+            self.first_output_at, self.first_output_cpu = time.perf_counter(), time.process_time()
         self.rows.append(timeseries_row(t_ns * 1e-9, self._truth.pop(t_ns), reference, output))
         if t_ns >= self._last_ns:
             self.done = True
@@ -94,7 +98,12 @@ class InProcessGraph:
         self.executor.add_node(node)
 
     def run(self) -> float:
-        """Spin until the controller has answered the last stamp; return the wall time [s]."""
+        """Spin until the controller has answered the last stamp.
+
+        Returns the wall time [s] of the loop from the first step (t = 0) to the last, so
+        discovery and start-up are not counted; ``cpu_s`` is the process CPU time over the
+        same span (all threads, DDS included), ``startup_s`` the time before t = 0.
+        """
         for node in self.nodes[:3]:
             self.executor.add_node(node)
         started = last_progress = time.perf_counter()
@@ -111,7 +120,10 @@ class InProcessGraph:
             elif now - last_progress > STALL_TIMEOUT_S:
                 raise TwmrError(f'ROS graph stalled at t = {monitor.t:.2f} s: no controller '
                                 f'output for {STALL_TIMEOUT_S:g} s')
-        return time.perf_counter() - started
+        end, end_cpu = time.perf_counter(), time.process_time()
+        self.startup_s = (monitor.first_output_at or end) - started
+        self.cpu_s = end_cpu - (monitor.first_output_cpu or end_cpu)
+        return end - (monitor.first_output_at or end)
 
     def result(self, wall_s: float) -> RunResult:
         return RunResult(np.array(self.monitor.rows, dtype=float), wall_s)
