@@ -35,15 +35,16 @@ from std_srvs.srv import Trigger
 from twmr_control.controller import (ControllerConfig,
                                      ControllerState, ControlOutput, control_step,
                                      controller_config_from_parameters)
+from twmr_control.reference import ReferenceBuffer
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.errors import ParameterError, TwmrError
-from twmr_sim.plant import NS_PER_S
 from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, packaged_defaults,
                                  ParamInfo, read_odometry, refuse, run_node, TwmrNode)
 from twmr_sim.validation import choice, positive
 
 STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
-                'saturated', 'dropped_nonfinite', 'dropped_stale', 'odom_timeouts')
+                'tau_r', 'tau_l', 'saturated', 'dropped_nonfinite', 'dropped_stale',
+                'odom_timeouts')
 REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
 NODE_DEFAULTS: Dict[str, Any] = {'odom_timeout_s': 0.5, 'reference_sync': 'auto',
                                  'reference_timeout_s': 0.2}  # CONTROLLER_NODE_PARAMETERS
@@ -66,18 +67,6 @@ PARAMETERS = {
                                      0.0, 60.0),
 }
 WARN_PERIOD_S = 1.0
-
-
-def carry_forward(reference: ReferencePoint, dt: float) -> ReferencePoint:
-    """Move R along its own constant (v_r, ω_r) for dt [s] (dt may be negative)."""
-    x, y, phi, v, omega = reference
-    if abs(omega) < 1e-12:
-        return ReferencePoint(x + v * dt * math.cos(phi), y + v * dt * math.sin(phi), phi,
-                              v, omega)
-    end = phi + omega * dt
-    radius = v / omega
-    return ReferencePoint(x + radius * (math.sin(end) - math.sin(phi)),
-                          y - radius * (math.cos(end) - math.cos(phi)), end, v, omega)
 
 
 def read_reference(msg: Odometry) -> Tuple[int, ReferencePoint]:
@@ -113,12 +102,13 @@ class ControllerNode(TwmrNode):
         self._state_msg = Float64MultiArray()
         self._state_msg.layout.dim = [MultiArrayDimension(
             label=','.join(STATE_FIELDS), size=len(STATE_FIELDS), stride=len(STATE_FIELDS))]
-        self._references: Dict[int, ReferencePoint] = {}
-        self._latest_reference: Optional[Tuple[int, ReferencePoint]] = None
+        self._references = ReferenceBuffer()
         self._pending: Optional[Tuple[Tuple[int, float, float, float, float, float], float]] = None
         self._last_stamp_ns: Optional[int] = None
         self._last_odom_wall: Optional[float] = None
         self._timed_out = False
+        self.published_torques = 0
+        self.published_states = 0
         self.dropped_nonfinite = 0
         self.dropped_stale = 0
         self.odom_timeouts = 0
@@ -172,12 +162,7 @@ class ControllerNode(TwmrNode):
         if not all(map(math.isfinite, reference)):
             self._warn('reference', 'dropped a non-finite reference')
             return
-        self._references[t_ns] = reference
-        if len(self._references) > 256:
-            for stamp in sorted(self._references)[:128]:
-                del self._references[stamp]
-        if self._latest_reference is None or t_ns >= self._latest_reference[0]:
-            self._latest_reference = (t_ns, reference)
+        self._references.add(t_ns, reference)
         if self._pending is not None and (t_ns >= self._pending[0][0]):
             odometry, _ = self._pending
             self._pending = None
@@ -202,23 +187,14 @@ class ControllerNode(TwmrNode):
             self._timed_out = False
             self.state.reset()
             self.get_logger().info('odometry is back: integral restarted from zero')
-        if self._exact and t_ns not in self._references:
+        if self._exact and not self._references.has(t_ns):
             self._pending = (odometry, time.monotonic())  # wait for the matching reference
             return
         self._compute(odometry)
 
-    def _reference_at(self, t_ns: int) -> Optional[ReferencePoint]:
-        exact = self._references.get(t_ns)
-        if exact is not None:
-            return exact
-        if self._latest_reference is None:
-            return None
-        stamp, reference = self._latest_reference
-        return carry_forward(reference, (t_ns - stamp) / NS_PER_S)
-
     def _compute(self, odometry: Tuple[int, float, float, float, float, float]) -> None:
         t_ns, x, y, phi, v, omega = odometry
-        reference = self._reference_at(t_ns)
+        reference = self._references.at(t_ns)
         if reference is None:
             self._pending = (odometry, time.monotonic())
             self._warn('noref', 'odometry received but no reference yet; waiting')
@@ -234,18 +210,21 @@ class ControllerNode(TwmrNode):
             tau_r = tau_l = 0.0
         self._torque_msg.data = [tau_r, tau_l]
         self._torque_pub.publish(self._torque_msg)
+        self.published_torques += 1
         self._state_msg.data = [t, output.e1, output.e2, output.e3, output.v_d, output.omega_d,
                                 output.e_v1, output.e_v2, output.s1, output.s2, output.u1,
-                                output.u2, float(output.saturated), float(self.dropped_nonfinite),
-                                float(self.dropped_stale), float(self.odom_timeouts)]
+                                output.u2, tau_r, tau_l, float(output.saturated),
+                                float(self.dropped_nonfinite), float(self.dropped_stale),
+                                float(self.odom_timeouts)]
         self._state_pub.publish(self._state_msg)
+        self.published_states += 1
         for listener in self.output_listeners:
             listener(t_ns, odometry[1:], reference, output)
 
     def _check_timeouts(self) -> None:
         now = time.monotonic()
         if self._pending is not None and now - self._pending[1] > self._reference_timeout_s \
-                and self._latest_reference is not None:
+                and self._references.latest is not None:
             odometry, _ = self._pending
             self._pending = None
             self._warn('refwait', 'no reference with the odometry stamp; carried the latest '
@@ -257,6 +236,7 @@ class ControllerNode(TwmrNode):
             self.odom_timeouts += 1
             self._torque_msg.data = [0.0, 0.0]
             self._torque_pub.publish(self._torque_msg)
+            self.published_torques += 1
             self.get_logger().warning(
                 f'no odometry for {self._odom_timeout_s:g} s: sent zero torque, integral frozen')
 

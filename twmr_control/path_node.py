@@ -73,6 +73,7 @@ class PathNode(TwmrNode):
         self._msg.child_frame_id = 'reference'
         self._last_ns: Optional[int] = None
         self._period_ns = period
+        self.published = 0  # references
         self.publish_reference(self.get_clock().now().nanoseconds)
         if sim_time:
             self._jump_handle = self.get_clock().create_jump_callback(
@@ -108,6 +109,7 @@ class PathNode(TwmrNode):
         reference = self.trajectory.sample(t_ns * 1e-9)
         fill_odometry(self._msg, now_ns, *reference)
         self._reference_pub.publish(self._msg)
+        self.published += 1
 
 
 def main(args: Optional[List[str]] = None) -> int:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any, Dict, List
 
 from twmr_sim.outputs import default_run_dir, staged_output, write_metrics, write_timeseries
+from twmr_sim.parameters import parameter_file_text
 from twmr_sim.runner import RunResult, TIMESERIES_COLUMNS, run_offline
 from twmr_sim.scenario import Scenario
 
@@ -42,15 +43,20 @@ def load_scenario(args: argparse.Namespace) -> Scenario:
                          scenario=getattr(args, 'scenario', None))
 
 
-def write_run(out: Path, result: RunResult, extra: Dict[str, Any] = None) -> Dict[str, Any]:
-    """Write ``metrics.json`` and ``timeseries.csv`` into ``out`` (atomically)."""
+def write_run_files(folder: Path, result: RunResult, scenario: Scenario) -> Dict[str, Any]:
+    """Write ``metrics.json``, ``timeseries.csv`` and the ``parameters.yaml`` the run used
+    (a parameter file: ``--config`` it to repeat the run) into ``folder``."""
     metrics = result.metrics()
-    with staged_output(out) as staging:
-        write_metrics(staging / 'metrics.json', metrics)
-        write_timeseries(staging / 'timeseries.csv', TIMESERIES_COLUMNS, result.timeseries)
-        for name, writer in (extra or {}).items():
-            writer(staging / name)
+    write_metrics(folder / 'metrics.json', metrics)
+    (folder / 'parameters.yaml').write_text(parameter_file_text(scenario.parameters))
+    write_timeseries(folder / 'timeseries.csv', TIMESERIES_COLUMNS, result.timeseries)
     return metrics
+
+
+def write_run(out: Path, result: RunResult, scenario: Scenario) -> Dict[str, Any]:
+    """``write_run_files`` into ``out``, atomically."""
+    with staged_output(out) as staging:
+        return write_run_files(staging, result, scenario)
 
 
 def _number(value: Any, digits: int) -> str:
@@ -77,7 +83,7 @@ def handle_run(args: argparse.Namespace) -> int:
     out = args.out or default_run_dir('offline' if args.offline else 'ros')
     if args.offline:
         result = run_offline(scenario)
-        metrics = write_run(out, result)
+        metrics = write_run(out, result, scenario)
     else:
         from twmr_sim.graph import run_ros
         metrics = run_ros(scenario, out, record=not args.no_bag, executor=args.executor)

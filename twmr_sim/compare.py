@@ -86,11 +86,25 @@ def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
     return cells
 
 
-def _fmt(value: Optional[float], spec: str = '.3g') -> str:
-    return '—' if value is None else format(value, spec)
+def _fmt(value: Optional[float], spec: Optional[str] = None) -> str:
+    """One table entry; None (no value) is ``—``.
+
+    With ``spec``, ``format(value, spec)``; otherwise 3 significant digits without exponent
+    over 0.01…10⁵ (whole numbers from 100 on) and an exponent outside.
+    """
+    if value is None:
+        return '—'
+    if spec is not None:
+        return format(value, spec)
+    size = abs(value)
+    if size == 0.0:
+        return '0'
+    if size >= 1e5 or size < 0.01:
+        return f'{value:.2e}'
+    return f'{value:.0f}' if size >= 100.0 else f'{value:.3g}'
 
 
-def _pair(values: Sequence[Optional[float]], spec: str) -> str:
+def _pair(values: Sequence[Optional[float]], spec: Optional[str] = None) -> str:
     return ' / '.join(_fmt(value, spec) for value in values)
 
 
@@ -118,7 +132,7 @@ def comparison_markdown(cells: Sequence[Cell], command: str = '') -> str:
                _fmt(cell['settling_time_s']['1cm_1deg'], '.2f'),
                _fmt(cell['error_rms_mm']), _fmt(cell['error_max_mm']),
                _fmt(cell['v_std_mm_s']),
-               _pair(cell['torque_peak_nm'], '.1f'), _pair(cell['torque_tv_nm_s'], '.4g'))
+               _pair(cell['torque_peak_nm'], '.1f'), _pair(cell['torque_tv_nm_s']))
         lines.append('| ' + ' | '.join(row) + ' |')
     return '\n'.join(lines) + '\n'
 
@@ -152,12 +166,15 @@ def plot_comparison(cells: Sequence[Cell], path: Path) -> None:
         bottom.bar(offsets, tv, width, label=law)
     duration = cells[0]['duration_s'] if cells else 0.0
     top.set_yscale('log')
-    top.set_ylabel('position error RMS, t > 10 s [mm]')
-    top.set_title(f'Scenario × control law ({duration:g} s offline runs)')
+    top.set_ylabel('error RMS [mm]')
+    top.set_title(f'Position error RMS over t > 10 s ({duration:g} s offline runs)',
+                  fontsize='medium')
     top.legend(title='law', fontsize='small')
     top.grid(axis='y', which='both', alpha=0.3)
     bottom.set_yscale('log')
-    bottom.set_ylabel('torque total variation, mean of wheels [N·m/s]')
+    bottom.set_ylabel('torque TV [N·m/s]')
+    bottom.set_title('Torque total variation per second over t > 10 s, mean of the two '
+                     'wheels', fontsize='medium')
     bottom.set_xlabel('scenario')
     bottom.set_xticks(centres, scenarios, rotation=30, ha='right')
     bottom.grid(axis='y', which='both', alpha=0.3)
@@ -173,8 +190,11 @@ def write_comparison(out: Path, cells: Sequence[Cell], command: str = '') -> Non
 
 
 def handle_compare(args: argparse.Namespace) -> int:
-    scenarios = (list(available_scenarios()) if args.scenarios is None
-                 else [name.strip() for name in args.scenarios.split(',') if name.strip()])
+    """``twmr compare``: check every cell, run the matrix, write the three files."""
+    if args.scenarios is None:  # nominal first: the row every other is read against
+        scenarios = sorted(available_scenarios(), key=lambda name: (name != 'nominal', name))
+    else:
+        scenarios = [name.strip() for name in args.scenarios.split(',') if name.strip()]
     if not scenarios:
         raise ParameterError(f'--scenarios: expected a comma-separated list of scenario '
                              f'names, got {args.scenarios!r}')
@@ -198,6 +218,7 @@ def handle_compare(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
+    """Add ``twmr compare`` to the command line (twmr_sim.cli)."""
     parser = subparsers.add_parser(
         'compare', help='run scenarios × control laws offline and tabulate their metrics',
         description='Run every scenario (config/scenarios) under every control law offline '

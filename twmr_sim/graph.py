@@ -11,7 +11,9 @@ and metrics as the offline runner.
 from __future__ import annotations
 
 from contextlib import ExitStack
+import os
 from pathlib import Path
+import shutil
 import time
 from typing import Any, Dict, List, Optional, Tuple
 
@@ -28,6 +30,7 @@ from twmr_control.path_node import PathNode
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.dynamics import State
 from twmr_sim.errors import TwmrError
+from twmr_sim.outputs import staged_output
 from twmr_sim.parameters import node_parameters
 from twmr_sim.plant_node import PlantNode
 from twmr_sim.runner import RunResult, timeseries_row
@@ -93,9 +96,44 @@ class InProcessGraph:
         self.plant.state_listeners.append(self.monitor.on_state)
         self.controller.output_listeners.append(self.monitor.on_output)
 
-    def add(self, node: Node) -> None:
-        self.nodes.append(node)
-        self.executor.add_node(node)
+    def add_recorder(self, recorder: Any) -> None:
+        """Add a RecorderNode and wait until it has matched every publisher it records."""
+        self.nodes.append(recorder)
+        for node in (self.path, self.controller, recorder):  # the plant starts once added
+            self.executor.add_node(node)
+        if not recorder.wait_until_ready(self.executor, timeout_sec=STALL_TIMEOUT_S,
+                                         topics=self.recorded_topics()):
+            raise TwmrError('recorder: not matched with the publishers of '
+                            + ', '.join(recorder.missing_topics() or self.recorded_topics())
+                            + f' after {STALL_TIMEOUT_S:g} s')
+
+    def recorded_topics(self) -> List[str]:
+        return [self.plant.resolve_topic_name(name) for name in self.expected_counts()]
+
+    def expected_counts(self) -> Dict[str, int]:
+        """Messages each contract topic carried, counted at the publishers."""
+        states = self.plant.published
+        return {'/clock': states, 'odom': states, 'ground_truth': states,
+                'joint_states': states, 'reference': self.path.published, 'path': 1,
+                'wheel_torques': self.controller.published_torques,
+                'controller_node/state': self.controller.published_states}
+
+    def drain(self, recorder: Any) -> None:
+        """Spin until the recorder holds every message the nodes published, then close it."""
+        expected = {self.controller.resolve_topic_name(name): count
+                    for name, count in self.expected_counts().items()}
+        deadline = time.monotonic() + STALL_TIMEOUT_S
+        while True:
+            received = recorder.received_counts()
+            short = {name: (received.get(name, 0), count) for name, count in expected.items()
+                     if received.get(name, 0) < count}
+            if not short:
+                break
+            if time.monotonic() > deadline:
+                raise TwmrError('recorder: messages missing after the run: ' + ', '.join(
+                    f'{name} {got}/{count}' for name, (got, count) in short.items()))
+            self.executor.spin_once(timeout_sec=0.05)
+        recorder.close()
 
     def run(self) -> float:
         """Spin until the controller has answered the last stamp.
@@ -105,7 +143,8 @@ class InProcessGraph:
         same span (all threads, DDS included), ``startup_s`` the time before t = 0.
         """
         for node in self.nodes[:3]:
-            self.executor.add_node(node)
+            if node not in self.executor.get_nodes():
+                self.executor.add_node(node)
         started = last_progress = time.perf_counter()
         last_t = -1.0
         monitor = self.monitor
@@ -136,36 +175,44 @@ class InProcessGraph:
 
 def run_graph(scenario: Scenario, executor: str = 'single',
               bag: Optional[Path] = None) -> RunResult:
-    """Run ``scenario`` through the ROS graph in a private rclpy context."""
+    """Run ``scenario`` through the ROS graph in a private rclpy context.
+
+    With ``bag``, a recorder in the same executor records every message of the run there:
+    it is subscribed and matched to every publisher before the plant starts, and the run
+    ends only once it holds every message the nodes published. The bag is closed (complete
+    and indexed) even when the run fails.
+    """
     context = Context()
     rclpy.init(context=context)
     with ExitStack() as stack:
         stack.callback(rclpy.try_shutdown, context=context)
         graph = InProcessGraph(scenario, context, executor)
         stack.callback(graph.close)
-        recorder = None
-        if bag is not None:
-            from twmr_sim.bag.recorder_node import RecorderNode
-            recorder = RecorderNode(output=bag, context=context, use_sim_time=True)
-            graph.add(recorder)
+        if bag is None:
+            return graph.result(graph.run())
+        from twmr_sim.bag.recorder_node import RecorderNode
+        recorder = RecorderNode(output=bag, context=context, parameter_overrides=[
+            Parameter('use_sim_time', value=True)])
+        graph.add_recorder(recorder)
         wall = graph.run()
-        if recorder is not None:
-            drain(graph, recorder)
+        graph.drain(recorder)
         return graph.result(wall)
-
-
-def drain(graph: InProcessGraph, recorder: Any) -> None:
-    """Spin until the recorder holds every message of the run, then close the bag."""
-    recorder.close()
 
 
 def run_ros(scenario: Scenario, out: Path, record: bool = True,
             executor: str = 'single') -> Dict[str, Any]:
     """``twmr run`` (ROS mode): run, then write metrics.json, timeseries.csv and bag/."""
-    from twmr_sim.cli_run import write_run
-    import tempfile
-    with tempfile.TemporaryDirectory(prefix='twmr-bag-') as scratch:
-        bag = Path(scratch) / 'bag' if record else None
-        result = run_graph(scenario, executor, bag)
-        extra = {'bag': lambda target: Path(bag).rename(target)} if bag else {}
-        return write_run(out, result, extra)
+    from twmr_sim.cli_run import write_run_files
+    with staged_output(out) as staging:
+        bag = staging / 'bag' if record else None
+        try:
+            result = run_graph(scenario, executor, bag)
+        except TwmrError as exc:
+            if bag is None or not bag.exists():
+                raise
+            out.mkdir(parents=True, exist_ok=True)
+            shutil.rmtree(out / 'bag', ignore_errors=True)
+            os.replace(bag, out / 'bag')  # what was recorded is kept
+            raise TwmrError(f'{exc}; the bag recorded until then is in {out / "bag"}') \
+                from None
+        return write_run_files(staging, result, scenario)

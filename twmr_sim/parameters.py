@@ -138,3 +138,21 @@ def check_known(flat: Mapping[str, Any], known: Iterable[str], node: str) -> Non
                      if name not in exact and not name.startswith(groups))
     if unknown:
         raise ParameterError(f'{node}: unknown parameter(s) {", ".join(unknown)}')
+
+
+def unflatten(flat: Mapping[str, Any]) -> Dict[str, Any]:
+    """``{'robot.b': 1}`` → ``{'robot': {'b': 1}}`` (inverse of ``flatten``)."""
+    tree: Dict[str, Any] = {}
+    for name, value in flat.items():
+        node = tree
+        *groups, leaf = name.split('.')
+        for group in groups:
+            node = node.setdefault(group, {})
+        node[leaf] = value
+    return tree
+
+
+def parameter_file_text(files: Mapping[str, Flat]) -> str:
+    """A ROS 2 parameter file holding ``files`` (what ``read_parameter_file`` returns)."""
+    document = {node: {'ros__parameters': unflatten(flat)} for node, flat in files.items()}
+    return yaml.safe_dump(document, sort_keys=False, default_flow_style=None)

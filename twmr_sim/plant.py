@@ -14,12 +14,11 @@ with at most ``brake_torque_nm`` (``Plant.advance_without_command``).
 from __future__ import annotations
 
 from dataclasses import dataclass
-import math
 from typing import Any, Mapping, Optional, Tuple
 
 from twmr_sim.array_math import SCALAR
 from twmr_sim.disturbance import Disturbance
-from twmr_sim.dynamics import inertia_entries, PlantCoefficients, State, state_derivative
+from twmr_sim.dynamics import inertia_entries, PlantCoefficients, State
 from twmr_sim.errors import ParameterError
 from twmr_sim.pose import Pose2D
 from twmr_sim.parameters import check_known, subtree
@@ -185,7 +184,7 @@ class Plant:
 
     @property
     def brake_gain(self) -> float:
-        """k [N·m·s/rad] of the brake τ = −clip(k η, ±brake_torque_nm), per wheel.
+        """Gain k [N·m·s/rad] of the brake τ = −clip(k η, ±brake_torque_nm), per wheel.
 
         The brake torque is recomputed at every plant step h (a motor driver's velocity
         loop runs much faster than the 100 Hz controller) and held over that step. Without
@@ -358,9 +357,9 @@ class CommandWatchdog:
             self.timeout_periods += 1
             if held:  # report the mean over the whole interval
                 share = held / duration_ns
-                plant.applied_torque = tuple(  # type: ignore[assignment]
-                    share * h + (1.0 - share) * a
-                    for h, a in zip(held_torque, plant.applied_torque))
+                (held_r, held_l), (timeout_r, timeout_l) = held_torque, plant.applied_torque
+                plant.applied_torque = (share * held_r + (1.0 - share) * timeout_r,
+                                        share * held_l + (1.0 - share) * timeout_l)
         return plant.state
 
 

@@ -114,6 +114,7 @@ class PlantNode(TwmrNode):
 
         self.refused_commands = 0
         self.steps = 0
+        self.published = 0  # states published (each on /clock, odom, ground_truth, joints)
         self._command: Tuple[float, float] = (0.0, 0.0)
         self._command_ns: Optional[int] = None
         self._waiting_since: Optional[float] = None
@@ -144,6 +145,7 @@ class PlantNode(TwmrNode):
         joints.velocity = [(v + robot.b * omega) / robot.r, (v - robot.b * omega) / robot.r]
         joints.effort = list(self.plant.applied_torque)
         self._joints_pub.publish(joints)
+        self.published += 1
         for listener in self.state_listeners:
             listener(t_ns, state, self.plant.applied_torque)
         self._waiting_since = time.monotonic()
@@ -161,6 +163,7 @@ class PlantNode(TwmrNode):
     def _report_waiting(self) -> None:
         if not self._lockstep:
             return
+        self._start_when_connected()
         if not self._started:
             self.get_logger().info(
                 f'lockstep: waiting for a subscriber on {self._odom_pub.topic_name} '

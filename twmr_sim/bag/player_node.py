@@ -140,8 +140,9 @@ class PlayerNode(Node):
         try:
             self._configure(bag, options or PlayOptions())
         except ParameterException as exc:
+            name = self.get_name()
             self.destroy_node()
-            raise ParameterError(f'{self.get_name()}: {exc}') from None
+            raise ParameterError(f'{name}: {exc}') from None
         except BaseException:
             self.destroy_node()
             raise

@@ -174,8 +174,9 @@ class RecorderNode(Node):
             self._configure(topics, all_topics, output, writer_options or WriterOptions(),
                             queue_depth, discovery_period)
         except ParameterException as exc:
+            name = self.get_name()
             super().destroy_node()
-            raise ParameterError(f'{self.get_name()}: {exc}') from None
+            raise ParameterError(f'{name}: {exc}') from None
         except BaseException:
             super().destroy_node()
             raise
@@ -398,6 +399,7 @@ class _StopFlag:
 
 
 def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[float] = None,
+                 on_start: Optional[Callable[[RecorderNode], None]] = None,
                  **node_kwargs: Any) -> int:
     """Run a ``RecorderNode`` in its own context until SIGINT/SIGTERM or ``duration`` [s].
 
@@ -406,6 +408,7 @@ def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[flo
     Args:
         args: Command line for ``rclpy.init`` (``--ros-args`` …); ``None``: ``sys.argv``.
         duration: Stop after this wall time [s]; ``None``: until a signal.
+        on_start: Called with the node once it exists (to learn ``bag_path``).
         **node_kwargs: ``RecorderNode`` arguments.
 
     Returns:
@@ -423,6 +426,8 @@ def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[flo
     executor: Optional[SingleThreadedExecutor] = None
     try:
         node = RecorderNode(context=context, **node_kwargs)
+        if on_start is not None:
+            on_start(node)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         deadline = None if duration is None else time.monotonic() + float(duration)

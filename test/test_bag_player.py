@@ -1,0 +1,342 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""The player: rosbag2's own bags and ours, timing, rate, clock, offset, remap, loop, split."""
+from __future__ import annotations
+
+import statistics
+import sys
+import threading
+import time
+
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import QosTime
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import String
+
+from twmr_sim.bag import cli as bag_cli
+from twmr_sim.bag.player import (
+    DEFAULT_CLOCK_HZ,
+    parse_remaps,
+    playback_origin,
+    playback_qos,
+    PlayOptions,
+    schedule,
+    Timeline,
+)
+from twmr_sim.bag.player_node import play_bag, PlayerNode
+from twmr_sim.bag.reader import BagMessage, BagReader, message_type
+from twmr_sim.bag.recorder import BagWriter, WriterOptions
+from twmr_sim.bag.recorder_node import RecorderNode
+from twmr_sim.errors import BagError, ParameterError
+
+DEADLINE_S = 20.0
+MEDIAN_TOLERANCE_S = 0.005
+MAX_TOLERANCE_S = 0.015
+
+
+class Collector:
+    """A subscriber node that keeps ``(receive time [s], bytes)`` per topic.
+
+    The receive time is the middleware's (``received_timestamp``, system clock), so the
+    executor's own latency does not enter the timing checks.
+    """
+
+    def __init__(self, context, topics):
+        self.node = rclpy.create_node('collector', context=context, enable_rosout=False)
+        self.received = {name: [] for name in topics}
+        for name, type_name in topics.items():
+            self.node.create_subscription(
+                message_type(type_name), name, self._callback(name), 1000, raw=True)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+
+    def _callback(self, name):
+        store = self.received[name]
+        return lambda data, info: store.append((info['received_timestamp'] * 1e-9, data))
+
+    def play(self, bag, options, done=None, **kwargs):
+        """Play in a thread while spinning here; then wait until ``done()`` (bounded)."""
+        result = {}
+
+        def run():
+            try:
+                result['stats'] = play_bag(bag, options, context=self.node.context, **kwargs)
+            except BaseException as exc:  # handed to the test thread
+                result['error'] = exc
+
+        thread = threading.Thread(target=run, name='player')
+        # Player and collector share this interpreter: hand the GIL over within 0.1 ms
+        # rather than Python's 5 ms, so that the collector's callbacks do not hold back a
+        # message the player has due (a player of its own process has no such neighbour).
+        switch_interval = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
+        thread.start()
+        try:
+            while thread.is_alive():
+                self.executor.spin_once(timeout_sec=0.05)
+                if done is not None and kwargs.get('stop') is not None and done():
+                    kwargs['stop'].set()
+        finally:
+            thread.join()
+            sys.setswitchinterval(switch_interval)
+        if 'error' in result:
+            raise result['error']
+        if done is not None:
+            self.spin_until(done)
+        return result['stats']
+
+    def spin_until(self, predicate, timeout=DEADLINE_S):
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+        return predicate()
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def collector_factory(ros_context):
+    made = []
+
+    def make(topics):
+        made.append(Collector(ros_context, topics))
+        return made[-1]
+
+    yield make
+    for collector in made:
+        collector.close()
+
+
+def bag_messages(reader, topic):
+    return [m for m in reader.messages([topic])]
+
+
+def timing_errors(received, expected, rate):
+    """|receive interval - bag interval / rate| [s] for consecutive messages of one topic."""
+    return [abs((b[0] - a[0]) - (mb.log_time_ns - ma.log_time_ns) * 1e-9 / rate)
+            for a, b, ma, mb in zip(received, received[1:], expected, expected[1:])]
+
+
+def assert_timing(errors):
+    """Median and worst timing error within the tolerances (errors pooled over topics)."""
+    assert errors
+    assert statistics.median(errors) < MEDIAN_TOLERANCE_S, errors
+    assert max(errors) < MAX_TOLERANCE_S, errors
+
+
+@pytest.mark.parametrize('name, rate', [
+    ('talker', 1.0), ('test_bag_for_seek', 1.0), ('cdr_test', 1.0), ('talker', 2.0)])
+def test_plays_rosbag2_bags_with_original_timing(fixtures_dir, collector_factory, name, rate):
+    reader = BagReader(fixtures_dir / name)
+    topics = {t.name: t.type for t in reader.topics.values() if t.message_count}
+    collector = collector_factory(topics)
+    expected = {topic: bag_messages(reader, topic) for topic in topics}
+
+    def done():
+        return all(len(collector.received[t]) >= len(expected[t]) for t in topics)
+
+    stats = collector.play(reader, PlayOptions(rate=rate, wait_for_subscribers=1), done)
+    assert stats.subscribers_matched and not stats.skipped
+    assert stats.published == {t: len(m) for t, m in expected.items()}
+    errors = []
+    for topic in topics:
+        want = {m.data for m in expected[topic]}
+        # /rosout may also carry other nodes' logs: keep the bag's messages.
+        got = [(t, d) for t, d in collector.received[topic] if d in want]
+        assert [d for _, d in got] == [m.data for m in expected[topic]], topic
+        errors += timing_errors(got, expected[topic], rate)
+    assert_timing(errors)
+    bag_span = reader.duration_ns * 1e-9 / rate
+    assert stats.wall_time_s == pytest.approx(bag_span, abs=0.05)
+
+
+def test_plays_lone_mcap_file(fixtures_dir, collector_factory):
+    reader = BagReader(fixtures_dir / 'cdr_test' / 'cdr_test_0.mcap')
+    assert reader.metadata_version is None
+    topics = {t.name: t.type for t in reader.topics.values()}
+    collector = collector_factory(topics)
+    expected = {topic: [m.data for m in bag_messages(reader, topic)] for topic in topics}
+    stats = collector.play(reader, PlayOptions(wait_for_subscribers=1), lambda: all(
+        len(collector.received[t]) >= len(expected[t]) for t in topics))
+    assert stats.message_count == 7
+    for topic in topics:
+        assert [d for _, d in collector.received[topic]] == expected[topic]
+    arrays = deserialize_message(collector.received['/array_topic'][0][1],
+                                 message_type('test_msgs/msg/Arrays'))
+    assert len(arrays.float64_values) == 3
+
+
+def test_clock_follows_bag_time(fixtures_dir, collector_factory):
+    reader = BagReader(fixtures_dir / 'test_bag_for_seek')
+    collector = collector_factory({'topic1': 'test_msgs/msg/BasicTypes',
+                                   '/clock': 'rosgraph_msgs/msg/Clock'})
+    hz = 50.0
+    stats = collector.play(reader, PlayOptions(clock_hz=hz, wait_for_subscribers=1),
+                           lambda: len(collector.received['topic1']) >= 5)
+    assert stats.published == {'topic1': 5}
+    assert collector.spin_until(
+        lambda: len(collector.received['/clock']) >= stats.clock_messages)
+    clocks = [deserialize_message(d, Clock).clock for _, d in collector.received['/clock']]
+    times = [c.sec * 10**9 + c.nanosec for c in clocks]
+    assert len(times) == stats.clock_messages
+    assert times == sorted(times)
+    assert reader.start_time_ns <= times[0] and times[-1] <= reader.end_time_ns
+    stamps = {m.log_time_ns for m in reader.messages()}
+    assert stamps <= set(times)  # a /clock at each message
+    ticks = len(times) - len(stamps)
+    assert ticks == pytest.approx(reader.duration_ns * 1e-9 * hz, abs=2)
+
+
+def test_start_offset_topic_filter_and_remap(fixtures_dir, collector_factory):
+    reader = BagReader(fixtures_dir / 'test_bag_for_seek')
+    collector = collector_factory({'/replayed': 'test_msgs/msg/BasicTypes'})
+    options = PlayOptions(start_offset=0.25, topics=('/topic1',), remap=('topic1:=/replayed',),
+                          wait_for_subscribers=1)
+    stats = collector.play(reader, options, lambda: len(collector.received['/replayed']) >= 2)
+    later = [m for m in reader.messages() if m.log_time_ns >= reader.start_time_ns + 250_000_000]
+    assert [d for _, d in collector.received['/replayed']] == [m.data for m in later]
+    assert stats.published == {'topic1': 2}
+    # Timing is kept relative to the offset: the first message after 1.25 s is due at 0.05 s.
+    assert stats.wall_time_s == pytest.approx(0.15, abs=0.03)
+
+
+def test_loop_repeats_until_stopped(fixtures_dir, collector_factory):
+    reader = BagReader(fixtures_dir / 'test_bag_for_seek')
+    collector = collector_factory({'topic1': 'test_msgs/msg/BasicTypes'})
+    stop = threading.Event()
+    stats = collector.play(reader, PlayOptions(rate=8.0, loop=True, wait_for_subscribers=1),
+                           lambda: len(collector.received['topic1']) >= 12, stop=stop)
+    assert stats.stopped and stats.loops >= 3
+    data = [d for _, d in collector.received['topic1']]
+    one_pass = [m.data for m in reader.messages()]
+    assert data[:10] == one_pass * 2
+
+
+def test_split_bag_recorded_here_plays_fully(ros_context, tmp_path, collector_factory):
+    bag = tmp_path / 'split'
+    sim = rclpy.create_node('sim_for_split', context=ros_context, enable_rosout=False)
+    publisher = sim.create_publisher(Odometry, 'odom', 1000)
+    executor = SingleThreadedExecutor(context=ros_context)
+    recorder = RecorderNode(['odom'], output=bag, context=ros_context,
+                            writer_options=WriterOptions(chunk_size=4096, max_bag_size=8192))
+    count = 120
+    try:
+        executor.add_node(sim)
+        executor.add_node(recorder)
+        assert recorder.wait_until_ready(executor, DEADLINE_S)
+        deadline = time.monotonic() + DEADLINE_S
+        while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+        for i in range(count):
+            odom = Odometry()
+            odom.pose.pose.position.y = float(i)
+            publisher.publish(odom)
+            executor.spin_once(timeout_sec=0.0)
+        while recorder.received_counts()['/odom'] < count and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.02)
+    finally:
+        executor.shutdown()
+        recorder.destroy_node()
+        sim.destroy_node()
+    reader = BagReader(bag)
+    assert len(reader.files) >= 4 and reader.message_count == count
+    collector = collector_factory({'/odom': 'nav_msgs/msg/Odometry'})
+    stats = collector.play(reader, PlayOptions(wait_for_subscribers=1),
+                           lambda: len(collector.received['/odom']) >= count)
+    assert stats.published == {'/odom': count}
+    ys = [deserialize_message(d, Odometry).pose.pose.position.y
+          for _, d in collector.received['/odom']]
+    assert ys == [float(i) for i in range(count)]
+
+
+def test_topic_with_missing_type_is_skipped(ros_context, tmp_path, collector_factory, capfd):
+    bag = tmp_path / 'mixed'
+    with BagWriter(bag) as writer:
+        ghost = writer.add_topic('/ghost', 'ghost_msgs/msg/Nothing')
+        chatter = writer.add_topic('/chatter', 'std_msgs/msg/String')
+        for i in range(5):
+            writer.write(ghost, 1_000 + i * 1_000_000, b'\x00\x01\x00\x00')
+            writer.write(chatter, 2_000 + i * 1_000_000, serialize_message(String(data=f'{i}')))
+    collector = collector_factory({'/chatter': 'std_msgs/msg/String'})
+    stats = collector.play(bag, PlayOptions(wait_for_subscribers=1),
+                           lambda: len(collector.received['/chatter']) >= 5)
+    assert stats.skipped == {'/ghost': 'ghost_msgs/msg/Nothing'}
+    assert stats.published == {'/chatter': 5}
+    texts = [deserialize_message(d, String).data for _, d in collector.received['/chatter']]
+    assert texts == ['0', '1', '2', '3', '4']
+    err = capfd.readouterr().err
+    assert err.count('not playing topic /ghost: its type ghost_msgs/msg/Nothing') == 1
+
+
+def test_player_node_parameters_override_arguments(ros_context, fixtures_dir):
+    from rclpy.parameter import Parameter
+
+    node = PlayerNode(fixtures_dir / 'talker', PlayOptions(rate=3.0), context=ros_context,
+                      parameter_overrides=[Parameter('topics', value=['/topic']),
+                                           Parameter('clock_hz', value=10.0)])
+    try:
+        assert node.options.rate == 3.0 and node.options.clock_hz == 10.0
+        assert node.topics == ['/topic']
+    finally:
+        node.destroy_node()
+    with pytest.raises(BagError, match='not in the bag: /nope'):
+        PlayerNode(fixtures_dir / 'talker', PlayOptions(topics=('/nope',)), context=ros_context)
+
+
+# --- pure parts ---------------------------------------------------------------------------
+
+
+def test_timeline_and_schedule_with_clock_ticks():
+    timeline = Timeline(origin_ns=10_000_000_000, rate=2.0)
+    assert timeline.due(11_000_000_000) == pytest.approx(0.5)
+    assert timeline.bag_time(0.5) == 11_000_000_000
+    messages = [BagMessage('/a', 'std_msgs/msg/String', t, b'')
+                for t in (9_000_000_000, 10_000_000_000, 10_200_000_000, 10_500_000_000)]
+    items = list(schedule(messages, timeline, clock_hz=10.0))
+    assert [i.message.log_time_ns for i in items if i.message] == [
+        10_000_000_000, 10_200_000_000, 10_500_000_000]
+    assert [i.due_s for i in items] == sorted(i.due_s for i in items)
+    ticks = [i for i in items if i.message is None]
+    assert [t.bag_ns for t in ticks] == [10_000_000_000, 10_200_000_000, 10_400_000_000]
+    assert playback_origin(5, 2, 0.0) == 5
+    assert playback_origin(5, 2, 1.5) == 2 + 1_500_000_000
+
+
+def qos(reliability, durability, depth):
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, depth, reliability, durability, zero, zero,
+               QosLiveliness.AUTOMATIC, zero, False)
+
+
+def test_playback_qos_follows_recorded_offers():
+    reliable, best = QosReliability.RELIABLE, QosReliability.BEST_EFFORT
+    latched, volatile = QosDurability.TRANSIENT_LOCAL, QosDurability.VOLATILE
+    assert playback_qos([], 100) == (True, False, 100, False)
+    assert playback_qos([qos(reliable, latched, 4)], 100) == (True, True, 4, False)
+    assert playback_qos([qos(best, volatile, 0)], 100) == (False, False, 100, False)
+    assert playback_qos([qos(best, volatile, 5), qos(reliable, volatile, 7)], 100) == (
+        True, False, 7, True)
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'rate': 0.0}, 'rate'), ({'rate': float('inf')}, 'rate'),
+    ({'start_offset': -1.0}, 'start_offset'), ({'clock_hz': -5.0}, 'clock_hz'),
+    ({'remap': ('a=b',)}, 'OLD:=NEW'), ({'remap': ('a:=b', 'a:=c')}, 'more than once'),
+    ({'wait_for_subscribers': -1}, 'wait_for_subscribers'), ({'topics': 'abc'}, 'topics'),
+])
+def test_play_options_reject_bad_values(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        PlayOptions(**kwargs)
+
+
+def test_parse_remaps_and_cli_clock_default():
+    assert parse_remaps(['/a:=/b', 'c:=d']) == (('/a', '/b'), ('c', 'd'))
+    assert parse_remaps({'x': 'y'}) == (('x', 'y'),)
+    assert bag_cli._DEFAULT_CLOCK_HZ == DEFAULT_CLOCK_HZ
