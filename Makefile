@@ -7,21 +7,25 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= runs/paper
 
-.PHONY: paper test bench venv clean
+.PHONY: paper test bench lint venv clean
 
 venv: $(STAMP)
 
 $(STAMP): setup.py setup.cfg package.xml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[wheels,test]'
+	$(PY) -m pip install --quiet -e '.[wheels,test,cluster]'
 	touch $(STAMP)
 
 paper: $(STAMP)
 	$(VENV)/bin/twmr run --out $(OUT)
+	$(VENV)/bin/twmr report $(OUT)
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check --line-length 99 --select E,F,W,I --ignore E741 twmr_sim twmr_control test
 
 bench: $(STAMP)
 	$(VENV)/bin/twmr bench

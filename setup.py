@@ -37,7 +37,8 @@ setup(
     install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags', 'mcap', 'matplotlib'],
     extras_require={
         'wheels': JAZZY_WHEELS,
-        'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3'],
+        'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',
+                 'ruff'],
         'cluster': ['dask[distributed]'],
     },
     zip_safe=True,

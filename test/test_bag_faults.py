@@ -24,7 +24,7 @@ MESSAGES = 300
 
 
 def write_bag(path, count=MESSAGES, chunk_size=4096):
-    """A bag of ``count`` String messages on /chatter, 1 ms apart, in several chunks."""
+    """Write ``count`` String messages on /chatter, 1 ms apart, in several chunks."""
     with BagWriter(path, WriterOptions(chunk_size=chunk_size)) as writer:
         chatter = writer.add_topic('/chatter', 'std_msgs/msg/String')
         for i in range(count):

@@ -13,8 +13,14 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message, serialize_message
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
-from rosbags.interfaces import QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
@@ -115,13 +121,14 @@ def collector_factory(ros_context):
 
 
 def bag_messages(reader, topic):
-    return [m for m in reader.messages([topic])]
+    return list(reader.messages([topic]))
 
 
 def timing_errors(received, expected, rate):
     """|receive interval - bag interval / rate| [s] for consecutive messages of one topic."""
     return [abs((b[0] - a[0]) - (mb.log_time_ns - ma.log_time_ns) * 1e-9 / rate)
-            for a, b, ma, mb in zip(received, received[1:], expected, expected[1:])]
+            for a, b, ma, mb in zip(received, received[1:], expected, expected[1:],
+                                       strict=False)]
 
 
 def assert_timing(errors):
@@ -340,3 +347,22 @@ def test_parse_remaps_and_cli_clock_default():
     assert parse_remaps(['/a:=/b', 'c:=d']) == (('/a', '/b'), ('c', 'd'))
     assert parse_remaps({'x': 'y'}) == (('x', 'y'),)
     assert bag_cli._DEFAULT_CLOCK_HZ == DEFAULT_CLOCK_HZ
+
+
+def test_recorded_clock_gives_way_to_generated_clock(tmp_path, collector_factory):
+    bag = tmp_path / 'with_clock'
+    with BagWriter(bag) as writer:
+        recorded_clock = writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        chatter = writer.add_topic('/chatter', 'std_msgs/msg/String')
+        for i in range(3):
+            stamp = 5_000_000_000 + i * 10_000_000
+            writer.write(recorded_clock, stamp, serialize_message(Clock()))
+            writer.write(chatter, stamp, serialize_message(String(data=f'{i}')))
+    collector = collector_factory({'/chatter': 'std_msgs/msg/String',
+                                   '/clock': 'rosgraph_msgs/msg/Clock'})
+    stats = collector.play(bag, PlayOptions(clock_hz=100.0, wait_for_subscribers=1),
+                           lambda: len(collector.received['/chatter']) >= 3)
+    assert stats.published == {'/chatter': 3}
+    assert collector.spin_until(lambda: len(collector.received['/clock']) >= stats.clock_messages)
+    clocks = [deserialize_message(d, Clock).clock for _, d in collector.received['/clock']]
+    assert all(c.sec == 5 for c in clocks)  # none of the recorded (zero) clocks

@@ -14,7 +14,8 @@ import time
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from mcap_ros2.reader import read_ros2_messages
-from nav_msgs.msg import Odometry, Path as PathMsg
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -22,8 +23,14 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
-from rosbags.interfaces import QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
@@ -216,7 +223,7 @@ def test_recorder_in_process_records_every_message(ros_context, tmp_path):
     ours = BagReader(bag)
     assert {t: ours.topics[t].message_count for t in expected} == expected
     stamps = [m.log_time_ns for m in ours.messages(['/odom'])]
-    assert all(b >= a for a, b in zip(stamps, stamps[1:])) and stamps[-1] > stamps[0]
+    assert all(b >= a for a, b in zip(stamps, stamps[1:], strict=False)) and stamps[-1] > stamps[0]
 
 
 def test_recorder_splits_by_size(ros_context, tmp_path):
@@ -282,6 +289,16 @@ def test_recorder_stamps_with_sim_time(ros_context, tmp_path):
     assert message.log_time_ns == 1234 * 10**9 + 5
 
 
+def test_cli_record_runs_for_a_duration(tmp_path, capsys):
+    from twmr_sim import cli
+
+    bag = tmp_path / 'cli'
+    assert cli.main(['record', '--out', str(bag), '--topics', 'chatter', '--duration', '0.3',
+                     '--flush-period', '0.1']) == 0
+    assert f'recorded 0 messages to {bag}' in capsys.readouterr().out
+    assert load_metadata(bag)['version'] == 9
+
+
 def test_recorder_rejects_bad_parameters(ros_context, tmp_path):
     with pytest.raises(ParameterError, match='flush_period'):
         RecorderNode(output=tmp_path / 'x', context=ros_context,
@@ -306,7 +323,7 @@ def start_recorder(output, *parameters):
 
 
 def own_shm_segments(pid):
-    """The Fast DDS shared-memory segments created by process ``pid`` (not port segments)."""
+    """List the Fast DDS shared-memory segments of process ``pid`` (not port segments)."""
     try:
         maps = Path(f'/proc/{pid}/maps').read_text()
     except OSError:

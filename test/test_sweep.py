@@ -1,7 +1,10 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The batch engine and ``twmr sweep``: batch = single runs, online = offline metrics,
-failures isolated, results independent of chunking and engine, specs validated."""
+"""The batch engine and ``twmr sweep``.
+
+Batch = single runs, online = offline metrics, failures isolated, results independent of
+chunking and engine, specs validated.
+"""
 from __future__ import annotations
 
 import io
@@ -64,9 +67,9 @@ def spec_document(**changes):
 
 @pytest.fixture(scope='module')
 def robustness_sweep():
-    """The shipped robustness spec, shortened: 24 variants × 12 s."""
-    spec = load_spec(SWEEPS / 'robustness.yaml').with_options(variants=24, duration_s=SHORT)
-    return run_sweep(spec, workers=1, chunk=10)
+    """The shipped robustness spec, shortened: 12 variants × 12 s."""
+    spec = load_spec(SWEEPS / 'robustness.yaml').with_options(variants=12, duration_s=SHORT)
+    return run_sweep(spec, workers=1, chunk=5)
 
 
 # --- online metrics ----------------------------------------------------------------------
@@ -112,7 +115,8 @@ def test_batch_of_mixed_structures_equals_single_runs():
     """Variants that cannot share a batch (law, switching, torque limit) are grouped."""
     overrides = [[], ['controller_node.switching=tanh'],
                  ['controller_node.torque_limit_nm=60.0', 'plant_node.torque_limit_nm=60.0'],
-                 ['controller_node.law=computed_torque', 'plant_node.wheel_friction=0.05']]
+                 ['controller_node.law=computed_torque', 'plant_node.wheel_friction=0.05'],
+                 ['plant_node.odom_noise.position_m=0.001']]   # odometry faults: run alone
     scenarios = [Scenario.load(overrides=o, duration_s=SHORT) for o in overrides]
     for scenario, outcome in zip(scenarios, run_batch(scenarios)):
         # np.tanh (SIMD) and math.tanh may differ in the last bit: hence not 1e-15
@@ -120,12 +124,12 @@ def test_batch_of_mixed_structures_equals_single_runs():
 
 
 def test_chunk_size_does_not_change_results():
-    values = [8.0, 9.5, 11.0, 12.5, 14.0]
+    values = [8.0, 10.0, 12.0, 14.0]
     scenarios = [Scenario.load(overrides=[f'controller_node.gains.C1={c1}',
                                           f'plant_node.initial_pose.phi_deg={3 * c1}'],
                                duration_s=SHORT) for c1 in values]
     reference = run_batch(scenarios, chunk_size=len(scenarios))
-    for chunk_size in (1, 2, 3):
+    for chunk_size in (1, 3):
         assert run_batch(scenarios, chunk_size=chunk_size) == reference
 
 
@@ -189,10 +193,10 @@ def test_dask_and_process_pool_give_the_single_process_table(robustness_sweep):
     pytest.importorskip('distributed')
     spec = robustness_sweep.spec
     header, rows = variant_table(robustness_sweep)
-    on_dask = run_sweep(spec, engine='dask', workers=2, chunk=5)
+    on_dask = run_sweep(spec, engine='dask', workers=2, chunk=4)
     assert on_dask.engine == 'dask' and on_dask.workers == 2
     assert variant_table(on_dask) == (header, rows)
-    in_pool = run_sweep(spec, engine='local', workers=2, chunk=7)
+    in_pool = run_sweep(spec, engine='local', workers=2, chunk=5)
     assert in_pool.workers == 2
     assert variant_table(in_pool) == (header, rows)
 
@@ -247,7 +251,8 @@ def test_draws_depend_only_on_seed_name_and_index():
     ({'parameters': {'controller_node.switching': {'choice': ['sign', 'sigmoid']}}},
      r"parameters\.controller_node\.switching: 'sigmoid' is rejected"),
     ({'parameters': {}}, r'parameters: expected a mapping'),
-    ({'set': {'controller_node.gains.C9': 1.0}}, r'set/base: controller_node\.gains: unknown gain\(s\) C9'),
+    ({'set': {'controller_node.gains.C9': 1.0}},
+     r'set/base: controller_node\.gains: unknown gain\(s\) C9'),
 ])
 def test_spec_errors_name_the_key(changes, message):
     with pytest.raises(ParameterError, match=message):

@@ -30,7 +30,7 @@ from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tu
 
 import numpy as np
 
-from twmr_control.controller import ControllerConfig, ControllerState, control_step, Gains
+from twmr_control.controller import control_step, ControllerConfig, ControllerState, Gains
 from twmr_control.tracking import tracking_error
 from twmr_sim.array_math import NUMPY
 from twmr_sim.disturbance import Disturbance
@@ -49,7 +49,7 @@ BLOCK_STEPS = 128
 # The buffered quantities a failure is looked for in, in this order.
 WATCHED = ('x', 'y', 'phi', 'v', 'omega', 'tau_r', 'tau_l')
 
-ProgressCallback = Callable[[int], None]
+ProgressCallback = Callable[[float], None]
 
 
 def positive_int(name: str, value: Any) -> int:
@@ -75,14 +75,17 @@ class VariantOutcome(NamedTuple):
 
     @property
     def ok(self) -> bool:
+        """Whether the variant ran through."""
         return self.failure is None
 
 
 def batch_key(scenario: Scenario) -> Tuple[Any, ...]:
-    """What variants run in one batch must share: everything the core treats as a Python
-    scalar or branches on (timing, path, law, switching, boundary layer, torque limits,
-    disturbance kind). Robot, model, gains, initial pose, friction and the disturbance's
-    numbers may differ from variant to variant."""
+    """What variants run in one batch must share.
+
+    That is everything the core treats as a Python scalar or branches on: timing, path,
+    law, switching, boundary layer, torque limits, disturbance kind. Robot, model, gains,
+    initial pose, friction and the disturbance's numbers may differ from variant to variant.
+    """
     plant, controller = scenario.plant, scenario.controller
     return (scenario.control_period_ns, scenario.steps, plant.step_ns, scenario.trajectory,
             plant.torque_limit_nm, plant.disturbance.kind, controller.law,
@@ -125,9 +128,12 @@ def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
 
 
 def run_single(scenario: Scenario) -> VariantOutcome:
-    """One variant through ``run_offline``, with the batch's outcome rules: a non-finite
-    state or torque, or the error the scalar math raises on one (``math.cos(inf)``), makes
-    it failed; ``wall_s`` and ``real_time_factor`` are None as in a batch."""
+    """Run one variant through ``run_offline``, with the batch's outcome rules.
+
+    A non-finite state or torque, or the error the scalar math raises on one
+    (``math.cos(inf)``), makes it failed; ``wall_s`` and ``real_time_factor`` are None, as
+    in a batch.
+    """
     with np.errstate(all='ignore'):
         try:
             result = run_offline(scenario)
@@ -298,8 +304,10 @@ def simulate_chunk(scenarios: Sequence[Scenario],
 
 
 def _running_sum(values: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Sum over the rows (``axis``), strictly in order (``add.accumulate``): numpy's ``sum``
-    may pair terms differently for different batch sizes, this never does."""
+    """Sum over the rows (``axis``), strictly in order (``add.accumulate``).
+
+    numpy's ``sum`` may pair terms differently for different batch sizes; this never does.
+    """
     return np.take(np.add.accumulate(values, axis=axis), -1, axis=axis)
 
 
@@ -317,6 +325,7 @@ class OnlineMetrics:
     """
 
     def __init__(self, size: int) -> None:
+        """Start empty for ``size`` runs."""
         self.size = size
         zeros = np.zeros(size)
         self.samples = 0
@@ -341,9 +350,15 @@ class OnlineMetrics:
 
     def update(self, t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any,
                phi_r: Any, tau_r: Any, tau_l: Any) -> None:
-        """Fold in samples ``t`` [s] (shape (rows,)) of the true state of M (odom frame)
-        and the commanded torques [N·m] (shape (rows, batch)), with the reference pose
-        (shape (rows,) shared by the batch, or (rows, batch))."""
+        """Fold in a window of samples, in time order.
+
+        Args:
+            t: sample times [s], shape (rows,), shared by the batch.
+            x, y, phi, v: the true state of M (odom frame) [m, m, rad, m/s], shape
+                (rows, batch).
+            x_r, y_r, phi_r: the reference pose, shape (rows,) or (rows, batch).
+            tau_r, tau_l: commanded wheel torques [N·m], shape (rows, batch).
+        """
         t = np.asarray(t, dtype=float)
         if t.size == 0:
             return
@@ -411,7 +426,7 @@ class OnlineMetrics:
         n = self.samples
         steady = self.steady_samples
         span = self.steady_t_last - self.steady_t_first if steady > 1 else 0.0
-        duration = self.t_last - self.t_first if n else 0.0
+        duration = self.t_last - self.t_first if self.t_first is not None else 0.0
         with np.errstate(all='ignore'):
             torque_rms = np.sqrt(self.torque_square_sum / n)
             if steady:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from twmr_control.controller import LAWS
 from twmr_sim.errors import ParameterError
@@ -49,7 +49,7 @@ def parse_list(text: Optional[str], allowed: Sequence[str], option: str) -> List
 
 
 def load_matrix(scenarios: Sequence[str], laws: Sequence[str],
-                duration_s: Optional[float] = None) -> List[tuple]:
+                duration_s: Optional[float] = None) -> List[Tuple[str, str, Scenario]]:
     """Build (and so validate) every cell's Scenario before anything runs.
 
     Returns:

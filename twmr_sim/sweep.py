@@ -1,7 +1,6 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""``twmr sweep``: Monte Carlo sweeps over the scenario's parameters, on one machine or a
-Dask cluster.
+"""``twmr sweep``: Monte Carlo sweeps of a scenario, on one machine or a Dask cluster.
 
 A sweep spec (YAML, see ``config/sweeps/``) names a base parameter file, a variant count,
 a seed, fixed settings and a distribution per swept parameter, with the dotted names of
@@ -58,16 +57,20 @@ from twmr_sim.validation import finite_float, positive
 DISTRIBUTIONS = ('uniform', 'loguniform', 'normal', 'choice')
 SPEC_KEYS = ('description', 'base', 'scenario', 'variants', 'seed', 'duration_s', 'set',
              'parameters')
-# Parameters the batch engine holds as per-variant arrays. Any other parameter (rates,
-# path, law, switching, boundary layer, torque limits, disturbance kind) splits the sweep
-# into one batch per distinct value, so only ``choice`` may vary it.
+# Parameters that may take a different value in every variant: those the batch engine holds
+# as per-variant arrays, and the odometry faults (a variant with faults runs alone through
+# run_offline, see twmr_sim.batch). Any other parameter (rates, path, law, switching,
+# boundary layer, torque limits, disturbance kind) splits the sweep into one batch per
+# distinct value, so only ``choice`` may vary it.
 BATCHED_PREFIXES = ('plant_node.robot.', '/**.robot.', 'controller_node.robot.',
                     'controller_node.model_scale.', 'controller_node.gains.',
-                    'plant_node.initial_pose.')
+                    'plant_node.initial_pose.', 'plant_node.odom_noise.')
 BATCHED_NAMES = ('plant_node.wheel_friction', 'plant_node.disturbance.offset',
                  'plant_node.disturbance.amplitude', 'plant_node.disturbance.frequency_hz',
                  'plant_node.disturbance.phase_rad', 'plant_node.disturbance.step',
-                 'plant_node.disturbance.step_time_s')
+                 'plant_node.disturbance.step_time_s', 'plant_node.odom_latency_s',
+                 'plant_node.odom_dropout', 'plant_node.command_timeout_s',
+                 'plant_node.brake_torque_nm')
 # Metric columns of variants.csv: compute_metrics keys, flattened (pairs: right, left).
 METRIC_COLUMNS = (
     'settling_time_s.1cm_1deg', 'settling_time_s.1mm_0.5deg', 'error_rms_mm',
@@ -198,8 +201,10 @@ def _split_name(name: str, where: str) -> Tuple[str, str]:
 
 
 def apply_values(files: Mapping[str, Flat], values: Mapping[str, Any]) -> Dict[str, Flat]:
-    """``files`` with dotted ``NODE.PARAM`` values set, as ``--set`` would (a mapping value
-    sets every entry under it)."""
+    """Return ``files`` with dotted ``NODE.PARAM`` values set, as ``--set`` would.
+
+    A mapping value sets every entry under it.
+    """
     result = {node: dict(flat) for node, flat in files.items()}
     for name, value in values.items():
         node, rest = _split_name(name, name)
@@ -211,8 +216,11 @@ def apply_values(files: Mapping[str, Flat], values: Mapping[str, Any]) -> Dict[s
 
 
 def override_strings(values: Mapping[str, Any]) -> List[str]:
-    """``--set`` strings that reproduce ``values`` exactly (floats in full precision):
-    ``twmr run --offline --set …`` gives the variant's single run."""
+    """Return ``--set`` strings that reproduce ``values`` exactly (full float precision).
+
+    ``twmr run --offline --set …`` with them (and the spec's ``set``) is the variant's
+    single run.
+    """
     texts = []
     for name, value in values.items():
         dumped = yaml.safe_dump(value, default_flow_style=True, width=1 << 16).strip()
@@ -304,8 +312,10 @@ def load_spec(path: Path) -> SweepSpec:
 
 
 def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
-    """Validate a spec document (the YAML's mapping); ``path`` is for messages and for
-    resolving a relative ``base``."""
+    """Validate a spec document (the YAML's mapping).
+
+    ``path`` is for messages and for resolving a relative ``base``.
+    """
     label = str(path) if path is not None else 'sweep spec'
     if not isinstance(document, Mapping):
         raise ConfigFileError(f'{label}: expected a mapping with keys {", ".join(SPEC_KEYS)}')
@@ -362,9 +372,12 @@ def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
 
 
 def _check_against_scenario(spec: SweepSpec, label: str) -> None:
-    """Build the scenario with the fixed settings and then with each swept parameter at
-    its bounds (or mean, or each option), so that a wrong name or range fails now and
-    names its key."""
+    """Check the spec against the scenario's own validation, before anything runs.
+
+    Builds the scenario with the fixed settings, then with each swept parameter at its
+    bounds (or mean, or each option), so that a wrong name or range fails now and names
+    its key.
+    """
     try:
         files = spec.base_files()
         Scenario.from_parameters(files, spec.duration_s)
@@ -403,8 +416,11 @@ class ChunkTask(NamedTuple):
 
 def run_chunk(task: ChunkTask, progress: Optional[Callable[[float], None]] = None
               ) -> List[Tuple[int, VariantOutcome]]:
-    """Build and simulate one task's variants. A variant whose drawn values the scenario
-    rejects (e.g. a negative mass from a wide normal) comes back as failed, ``invalid: …``."""
+    """Build and simulate one task's variants.
+
+    A variant whose drawn values the scenario rejects (e.g. a negative mass from a wide
+    normal) comes back failed, as ``invalid: …``.
+    """
     scenarios: List[Scenario] = []
     runnable: List[int] = []
     results: Dict[int, VariantOutcome] = {}
@@ -481,8 +497,10 @@ def make_tasks(spec: SweepSpec, values: Sequence[Values], chunk_size: int) -> Li
 
 
 def _balanced_chunk(count: int, chunk: Optional[int], workers: int) -> int:
-    """At most ``chunk`` (default ``DEFAULT_CHUNK``), small enough for every worker to get
-    a task. Results never depend on it."""
+    """Pick the task size: at most ``chunk``, and small enough for every worker to get one.
+
+    ``chunk`` defaults to ``DEFAULT_CHUNK``. Results never depend on it.
+    """
     chunk = DEFAULT_CHUNK if chunk is None else positive_int('--chunk', chunk)
     return max(1, min(chunk, math.ceil(count / max(1, workers))))
 
@@ -626,7 +644,7 @@ def _flat_metrics(metrics: Optional[Mapping[str, Any]]) -> Dict[str, Optional[fl
 
 def _parameter_columns(spec: SweepSpec) -> List[Tuple[str, str, Optional[int]]]:
     """(column, parameter, element) for every swept parameter, vectors element-wise."""
-    columns = []
+    columns: List[Tuple[str, str, Optional[int]]] = []
     for distribution in spec.parameters:
         if distribution.shape:
             columns.extend((f'{distribution.name}[{i}]', distribution.name, i)
@@ -711,8 +729,10 @@ def _write_parquet(path: Path, header: Sequence[str], rows: Sequence[Sequence[An
 
 
 def quantiles(values: Sequence[Optional[float]]) -> Dict[str, Any]:
-    """5/50/95 % quantiles (linear interpolation); None counts as +∞ (e.g. never settled),
-    and a quantile that falls among those is None."""
+    """Summarise values by their 5, 50 and 95 % points (linear interpolation).
+
+    None counts as +∞ (e.g. never settled); a quantile that falls among those is None.
+    """
     data = np.sort(np.array([math.inf if v is None else float(v) for v in values]))
     summary: Dict[str, Any] = {'n': int(data.size),
                                'none': int(np.isinf(data).sum())}
@@ -809,8 +829,11 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
 
 
 def write_sweep(out: Path, result: SweepResult) -> Dict[str, Any]:
-    """Write variants.csv (and .parquet with pyarrow), summary.json, summary.md and the
-    spec into ``out``, atomically."""
+    """Write the sweep's outputs into ``out``, atomically.
+
+    variants.csv (and variants.parquet when pyarrow is installed), summary.json,
+    summary.md and a copy of the spec.
+    """
     header, rows = variant_table(result)
     summary = sweep_summary(result)
     with staged_output(out) as staging:

@@ -35,7 +35,8 @@ __all__ = [
 DEFAULT_CLOCK_HZ = 40.0
 
 
-def parse_remaps(items: 'Iterable[str] | Mapping[str, str]') -> tuple[tuple[str, str], ...]:
+def parse_remaps(items: 'Iterable[str | tuple[str, str]] | Mapping[str, str]'
+                 ) -> tuple[tuple[str, str], ...]:
     """``('old:=new', …)`` or ``{old: new}`` as validated ``((old, new), …)`` pairs.
 
     Raises:
@@ -143,7 +144,7 @@ class PlaybackQos(NamedTuple):
 
 
 def playback_qos(offered: Sequence[Qos], default_depth: int = 100) -> PlaybackQos:
-    """The profile to publish a topic with, from the profiles its recorded publishers offered.
+    """Choose the profile to publish a topic with, from what its recorded publishers offered.
 
     As rosbag2: where every recorded publisher agreed on reliability and durability, offer the
     same; otherwise (or with nothing recorded) reliable and volatile. Depth: the largest

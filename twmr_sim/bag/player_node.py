@@ -194,12 +194,22 @@ class PlayerNode(Node):
             self.reader = BagReader(bag_value)
         self.topics = self.reader.require_topics(self.options.topics) if self.options.topics \
             else [t.name for t in self.reader.topics.values() if t.message_count]
-        remaps = dict(self.options.remap)
-        unknown = [old for old in remaps if self.reader.resolve_topic(old) is None]
+        if self.options.clock_hz > 0.0 and CLOCK_TOPIC in self.topics:
+            # Two /clock sources would fight; the generated one follows the played messages.
+            self.topics.remove(CLOCK_TOPIC)
+            self.get_logger().info(
+                f'not playing the recorded {CLOCK_TOPIC}: the player publishes its own')
+        remaps: dict[str, str] = {}
+        unknown = []
+        for old, new in self.options.remap:
+            resolved = self.reader.resolve_topic(old)
+            if resolved is None:
+                unknown.append(old)
+            else:
+                remaps[resolved] = new
         if unknown:
             raise BagError(f'{self.reader.path}: remapped topic(s) not in the bag: '
                            f'{", ".join(unknown)}')
-        remaps = {self.reader.resolve_topic(old): new for old, new in remaps.items()}
         self.skipped: dict[str, str] = {}
         for name in self.topics:
             info = self.reader.topics[name]
@@ -253,7 +263,7 @@ class PlayerNode(Node):
         Args:
             stop: Checked at least every 50 ms; when set, playback ends.
         """
-        stats = PlayStats(published={name: 0 for name in self._bag_publishers},
+        stats = PlayStats(published=dict.fromkeys(self._bag_publishers, 0),
                           skipped=dict(self.skipped))
         if not self._bag_publishers:
             return stats

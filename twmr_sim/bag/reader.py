@@ -38,7 +38,17 @@ import os
 from pathlib import Path
 import re
 import struct
-from typing import Any, BinaryIO, Iterable, Iterator, Mapping, NamedTuple, Optional, Sequence
+from typing import (
+    Any,
+    BinaryIO,
+    cast,
+    Iterable,
+    Iterator,
+    Mapping,
+    NamedTuple,
+    Optional,
+    Sequence,
+)
 
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
@@ -128,7 +138,7 @@ def normalize_type_name(type_name: str) -> str:
 
 
 def _enum_value(enum_type: Any, value: Any, unknown: Any) -> Any:
-    """An enum member from rosbag2's integer (metadata ≤ 8) or string (version 9) form."""
+    """Read an enum member from rosbag2's integer (metadata ≤ 8) or string (9) form."""
     try:
         if isinstance(value, bool):
             return unknown
@@ -219,14 +229,14 @@ def message_type(type_name: str) -> type:
         get_message = None
     if get_message is not None:
         try:
-            return get_message(name)
+            return cast(type, get_message(name))
         except (AttributeError, ModuleNotFoundError, ValueError):
             raise MissingMessageTypeError(
                 f'message type {name} is not installed') from None
     package, kind, leaf = parts
     try:
         module = importlib.import_module(f'{package}.{kind}')
-        return getattr(module, leaf)
+        return cast(type, getattr(module, leaf))
     except (ModuleNotFoundError, AttributeError):
         raise MissingMessageTypeError(
             f'message type {name} is not installed (no Python module {package}.{kind} '
@@ -328,7 +338,11 @@ class _McapFile:
                             dict(channel.metadata))
 
     def _complete_records_end(self, stream: BinaryIO, size: int) -> tuple[int, bool]:
-        """Offset past the last complete top-level record before any footer; footer seen?"""
+        """Find the end of the last complete top-level record before any footer.
+
+        Returns:
+            ``(offset, footer_seen)``.
+        """
         position = len(MCAP_MAGIC)
         while position + _RECORD_HEADER.size <= size:
             stream.seek(position)
@@ -379,8 +393,8 @@ class _McapFile:
         if self._scanned is not None:
             for log_time, channel_id, data in self._scanned:
                 if channel_id in wanted and (start_ns is None or log_time >= start_ns):
-                    channel = self.channels[channel_id]
-                    yield BagMessage(channel.topic, channel.type, log_time, data)
+                    info = self.channels[channel_id]
+                    yield BagMessage(info.topic, info.type, log_time, data)
             return
         if not wanted:
             return
@@ -388,13 +402,13 @@ class _McapFile:
         try:
             with self.path.open('rb') as stream:
                 reader = make_reader(stream)
-                for _, channel, message in reader.iter_messages(
+                for _, record_channel, message in reader.iter_messages(
                         topics=names, log_time_order=True, starting_at=start_ns):
-                    info = self.channels.get(channel.id)
-                    if info is None:
+                    found = self.channels.get(record_channel.id)
+                    if found is None:
                         continue
                     data = message.data
-                    yield BagMessage(info.topic, info.type, message.log_time,
+                    yield BagMessage(found.topic, found.type, message.log_time,
                                      data if isinstance(data, bytes) else bytes(data))
         except _DECODE_ERRORS as exc:
             raise BagError(f'{self.path}: damaged MCAP data ({exc})') from None
@@ -577,7 +591,7 @@ class BagReader:
         return topics
 
     def resolve_topic(self, name: str) -> Optional[str]:
-        """The bag's name for ``name``, accepting it with or without the leading ``/``."""
+        """Return the bag's name for ``name``, given with or without the leading ``/``."""
         if name in self.topics:
             return name
         other = name[1:] if name.startswith('/') else '/' + name
@@ -594,7 +608,7 @@ class BagReader:
         """
         names = list(names)
         resolved = [self.resolve_topic(n) for n in names]
-        missing = [n for n, r in zip(names, resolved) if r is None]
+        missing = [n for n, r in zip(names, resolved, strict=True) if r is None]
         if missing:
             have = ', '.join(sorted(self.topics)) or 'none'
             raise BagError(f'{self.path}: topic(s) not in the bag: {", ".join(missing)} '

@@ -45,7 +45,7 @@ import struct
 import sys
 import threading
 import time
-from typing import Any, Mapping, NamedTuple, Optional, Sequence
+from typing import Any, cast, Literal, Mapping, NamedTuple, Optional, Sequence
 
 from rosbags.interfaces import (
     Connection,
@@ -79,7 +79,7 @@ __all__ = [
     'request_qos',
 ]
 
-METADATA_VERSION = 9
+METADATA_VERSION: Literal[9] = 9
 _MAX_TIME = 2**63 - 1
 # rosbags' own writer closes a chunk above 1 MiB whatever is asked, without flushing.
 _MAX_CHUNK_SIZE = 2**20
@@ -149,7 +149,7 @@ class SubscriptionQos(NamedTuple):
 
 
 def request_qos(offered: Sequence[Qos], depth: int = 1000) -> SubscriptionQos:
-    """The subscription QoS that matches every publisher that offers ``offered``.
+    """Choose the subscription QoS that matches every publisher offering ``offered``.
 
     Reliable only if every publisher is reliable (a reliable request would not match a
     best-effort publisher); transient-local only if every publisher is (so latched messages
@@ -169,8 +169,8 @@ def qos_yaml(profiles: Sequence[Qos]) -> str:
     """Offered profiles as the YAML string rosbag2 (version 9) puts in MCAP channel metadata."""
     if not profiles:
         return ''
-    return yaml.safe_dump(dump_qos_v9(list(profiles)), sort_keys=False,
-                          default_flow_style=False).strip()
+    return str(yaml.safe_dump(dump_qos_v9(list(profiles)), sort_keys=False,
+                              default_flow_style=False)).strip()
 
 
 # --- message definitions ------------------------------------------------------------------
@@ -247,7 +247,7 @@ def _register_from_share(store: Any, type_name: str) -> bool:
 
 
 def message_definition(type_name: str) -> tuple[str, str]:
-    """The ``ros2msg`` definition (with dependencies) and ``RIHS01_…`` hash of a type.
+    """Return the ``ros2msg`` definition (with dependencies) and ``RIHS01_…`` hash of a type.
 
     Known Jazzy types come from rosbags' type store; others from installed ``.msg`` files
     (``share/<pkg>/msg`` under ``AMENT_PREFIX_PATH`` or this Python's prefix).
@@ -407,7 +407,7 @@ class BagWriter(Writer):
             raise BagError(f'{path}: exists already (a recording never overwrites a bag)')
         super().__init__(path, version=METADATA_VERSION, storage_plugin=StoragePlugin.MCAP)
         self.options = options or WriterOptions()
-        self.storage: Optional[_McapFile] = None  # type: ignore[assignment]
+        self.storage: Optional[_McapFile] = None
         self._finished_files: list[_FileStats] = []
         self._file: Optional[_FileStats] = None
         self._by_topic: dict[str, Connection] = {}
@@ -615,8 +615,8 @@ class BagWriter(Writer):
         }
 
     def _info_yaml(self, extra: Optional[_FileStats] = None) -> str:
-        return yaml.safe_dump(self._info(extra), sort_keys=False,
-                              default_flow_style=False).strip()
+        return str(yaml.safe_dump(self._info(extra), sort_keys=False,
+                                  default_flow_style=False)).strip()
 
     def _write_metadata(self) -> None:
         document = {'rosbag2_bagfile_information': self._info()}
@@ -630,7 +630,7 @@ class BagWriter(Writer):
 
 
 def load_metadata(path: 'str | os.PathLike[str]') -> Mapping[str, Any]:
-    """The ``rosbag2_bagfile_information`` mapping of a bag directory (for tests, reports)."""
+    """Return the ``rosbag2_bagfile_information`` mapping of a bag directory."""
     metadata_file = Path(path) / 'metadata.yaml'
     try:
         document = yaml.safe_load(metadata_file.read_text(encoding='utf-8'))
@@ -638,4 +638,4 @@ def load_metadata(path: 'str | os.PathLike[str]') -> Mapping[str, Any]:
         raise BagError(f'{metadata_file}: cannot be read ({exc})') from None
     if not isinstance(document, Mapping) or 'rosbag2_bagfile_information' not in document:
         raise BagError(f'{metadata_file}: no rosbag2_bagfile_information mapping')
-    return document['rosbag2_bagfile_information']
+    return cast(Mapping[str, Any], document['rosbag2_bagfile_information'])

@@ -95,7 +95,7 @@ def _qos_time(duration: Any) -> QosTime:
 
 
 def offered_qos(profile: QoSProfile) -> Qos:
-    """A publisher's QoS as the graph reports it, in rosbags' form for the metadata."""
+    """Convert a publisher's QoS as the graph reports it to rosbags' form (for metadata)."""
     return Qos(
         _enum(QosHistory, profile.history, QosHistory.UNKNOWN),
         int(profile.depth),
