@@ -11,6 +11,7 @@ and metrics as the offline runner.
 from __future__ import annotations
 
 from contextlib import ExitStack
+import math
 import os
 from pathlib import Path
 import shutil
@@ -27,13 +28,14 @@ from rclpy.parameter import Parameter
 from twmr_control.controller import ControlOutput
 from twmr_control.controller_node import ControllerNode
 from twmr_control.path_node import PathNode
-from twmr_control.trajectory import ReferencePoint
+from twmr_control.tracking import tracking_error
+from twmr_control.trajectory import ReferencePoint, Trajectory
 from twmr_sim.dynamics import State
 from twmr_sim.errors import TwmrError
 from twmr_sim.outputs import staged_output
 from twmr_sim.parameters import node_parameters
 from twmr_sim.plant_node import PlantNode
-from twmr_sim.runner import RunResult, timeseries_row
+from twmr_sim.runner import RunResult
 from twmr_sim.scenario import Scenario
 
 STALL_TIMEOUT_S = 30.0
@@ -46,26 +48,31 @@ def _overrides(scenario: Scenario, node: str, extra: Dict[str, Any]) -> List[Par
 
 
 class RunMonitor:
-    """Joins the plant's true state and the controller's output by stamp into rows."""
+    """Builds the time-series rows in-process: one per control period, when the plant
+    decides the torque in force from t_k, with the true state, the reference at t_k, the
+    errors of the true state and the last S the controller computed (as the offline runner's
+    rows)."""
 
-    def __init__(self, steps: int, period_ns: int) -> None:
+    def __init__(self, trajectory: Trajectory) -> None:
         self.rows: List[Tuple[float, ...]] = []
-        self._truth: Dict[int, State] = {}
-        self._last_ns = steps * period_ns
-        self.done = False
+        self._sample = trajectory.sample
+        self._surfaces = (math.nan, math.nan)
         self.first_output_at: Optional[float] = None  # perf_counter at t = 0 [s]
         self.first_output_cpu: Optional[float] = None
 
-    def on_state(self, t_ns: int, state: State, applied: Tuple[float, float]) -> None:
-        self._truth[t_ns] = state
-
     def on_output(self, t_ns: int, measured: Tuple[float, ...], reference: ReferencePoint,
                   output: ControlOutput) -> None:
+        self._surfaces = (output.s1, output.s2)
+
+    def on_step(self, t_ns: int, state: State, torque: Tuple[float, float]) -> None:
         if self.first_output_at is None:
             self.first_output_at, self.first_output_cpu = time.perf_counter(), time.process_time()
-        self.rows.append(timeseries_row(t_ns * 1e-9, self._truth.pop(t_ns), reference, output))
-        if t_ns >= self._last_ns:
-            self.done = True
+        t = t_ns * 1e-9
+        x, y, phi, v, omega = state[:5]
+        reference = self._sample(t)
+        e1, e2, e3 = tracking_error(x, y, phi, reference[0], reference[1], reference[2])
+        self.rows.append((t, x, y, phi, v, omega, *reference, e1, e2, e3, *self._surfaces,
+                          *torque))
 
     @property
     def t(self) -> float:
@@ -92,8 +99,8 @@ class InProcessGraph:
             self.executor: Any = EventsExecutor(context=context)
         else:
             self.executor = SingleThreadedExecutor(context=context)
-        self.monitor = RunMonitor(scenario.steps, scenario.control_period_ns)
-        self.plant.state_listeners.append(self.monitor.on_state)
+        self.monitor = RunMonitor(scenario.trajectory)
+        self.plant.step_listeners.append(self.monitor.on_step)
         self.controller.output_listeners.append(self.monitor.on_output)
 
     def add_recorder(self, recorder: Any) -> None:
@@ -113,7 +120,7 @@ class InProcessGraph:
     def expected_counts(self) -> Dict[str, int]:
         """Messages each contract topic carried, counted at the publishers."""
         states = self.plant.published
-        return {'/clock': states, 'odom': states, 'ground_truth': states,
+        return {'/clock': states, 'odom': self.plant.published_odom, 'ground_truth': states,
                 'joint_states': states, 'reference': self.path.published, 'path': 1,
                 'wheel_torques': self.controller.published_torques,
                 'controller_node/state': self.controller.published_states}
@@ -149,7 +156,8 @@ class InProcessGraph:
         last_t = -1.0
         monitor = self.monitor
         spin_once = self.executor.spin_once
-        while not monitor.done:
+        plant = self.plant
+        while not plant.done:
             # No timeout: rclpy builds a timer per timed wait. The plant's 1 s steady timer
             # wakes the executor often enough for the stall check.
             spin_once()
@@ -157,15 +165,23 @@ class InProcessGraph:
             if monitor.t != last_t:
                 last_t, last_progress = monitor.t, now
             elif now - last_progress > STALL_TIMEOUT_S:
-                raise TwmrError(f'ROS graph stalled at t = {monitor.t:.2f} s: no controller '
-                                f'output for {STALL_TIMEOUT_S:g} s')
+                raise TwmrError(f'ROS graph stalled at t = {monitor.t:.2f} s: the plant did '
+                                f'not advance for {STALL_TIMEOUT_S:g} s')
         end, end_cpu = time.perf_counter(), time.process_time()
         self.startup_s = (monitor.first_output_at or end) - started
         self.cpu_s = end_cpu - (monitor.first_output_cpu or end_cpu)
         return end - (monitor.first_output_at or end)
 
     def result(self, wall_s: float) -> RunResult:
-        return RunResult(np.array(self.monitor.rows, dtype=float), wall_s)
+        faults = None
+        if self.scenario.odometry.active:  # the same counts as the offline runner's
+            channel = self.plant.channel
+            faults = {'odometry_published': channel.published,
+                      'odometry_dropped': channel.dropped,
+                      'odometry_latency_s': channel.latency_ns * 1e-9,
+                      'controller_steps': self.controller.published_states,
+                      'command_timeout_periods': self.plant.watchdog.timeout_periods}
+        return RunResult(np.array(self.monitor.rows, dtype=float), wall_s, faults)
 
     def close(self) -> None:
         self.executor.shutdown()

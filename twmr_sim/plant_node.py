@@ -6,16 +6,20 @@ driver would, plus the truth and the simulation clock.
 Topics (relative names):
     wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m]
     odom (nav_msgs/Odometry, out)          pose of M in odom, twist in base_link; stamp = time
-                                           of the state
-    ground_truth (nav_msgs/Odometry, out)  the true state (odom may carry noise or latency)
+                                           of the measurement (``OdometryChannel``: noise,
+                                           latency and dropout when configured)
+    ground_truth (nav_msgs/Odometry, out)  the true state, every control period
     joint_states (sensor_msgs/JointState, out)  right/left_wheel_joint: angle, speed, torque
     /clock (rosgraph_msgs/Clock, out)      sim time
 
 Lockstep (default): publish the state at t_k, wait for exactly one torque reply, integrate to
 t_(k+1), repeat — deterministic and as fast as the graph allows. It starts once ``odom`` has
 a subscriber and ``wheel_torques`` a publisher, never advances on its own, and says so once a
-second while it waits. Free-running: steps on a steady timer at ``real_time_factor``; a torque
-older than ``command_timeout_s`` (sim time) is replaced by the timeout action.
+second while it waits. When no odometry goes out at t_k (dropped, or not yet old enough for
+the latency) no reply can come, so it advances at once. Free-running: steps on a steady timer
+at ``real_time_factor``. In both modes the motor driver's ``CommandWatchdog`` holds the last
+command for ``command_timeout_s`` of sim time, then applies ``timeout_action`` (``brake``
+to standstill with at most ``brake_torque_nm``, or ``zero``).
 """
 from __future__ import annotations
 
@@ -32,15 +36,19 @@ from std_msgs.msg import Float64MultiArray
 
 from twmr_sim.dynamics import State
 from twmr_sim.errors import ParameterError, TwmrError
-from twmr_sim.plant import Plant, period_ns, plant_config_from_parameters
+from twmr_sim.odometry import OdometryChannel, odometry_faults_from_parameters
+from twmr_sim.plant import (CommandWatchdog, Plant, period_ns, plant_config_from_parameters,
+                            watchdog_config_from_parameters)
 from twmr_sim.ros_common import (declare_all, fill_odometry, ns_to_stamp, packaged_defaults,
                                  ParamInfo, run_node, TwmrNode)
-from twmr_sim.validation import choice, non_negative, positive
+from twmr_sim.validation import non_negative, positive
 
 NODE_DEFAULTS: Dict[str, Any] = {
     'lockstep': True, 'real_time_factor': 1.0, 'command_timeout_s': 0.5,
-    'timeout_action': 'zero', 'frame_id': 'odom', 'child_frame_id': 'base_link',
-    'duration_s': 0.0,
+    'timeout_action': 'brake', 'brake_torque_nm': 20.0, 'odom_noise.position_m': 0.0,
+    'odom_noise.heading_rad': 0.0, 'odom_noise.wheel_speed_rad_s': 0.0,
+    'odom_latency_s': 0.0, 'odom_dropout': 0.0, 'seed': 0, 'frame_id': 'odom',
+    'child_frame_id': 'base_link', 'duration_s': 0.0,
 }
 PARAMETERS = {
     'control_rate_hz': ParamInfo('control period the plant holds each torque [Hz]',
@@ -60,38 +68,46 @@ PARAMETERS = {
     'lockstep': ParamInfo('wait for one torque reply per control period', read_only=True),
     'real_time_factor': ParamInfo('free-running: sim seconds per wall second', 1e-3, 1e3,
                                   read_only=True),
-    'command_timeout_s': ParamInfo('free-running: a torque older than this is replaced [s]',
-                                   1e-3, 3600.0, read_only=True),
-    'timeout_action': ParamInfo('zero | brake: what the motor driver does on timeout',
+    'command_timeout_s': ParamInfo('hold the last command this long [s] (sim time); 0 = '
+                                   'forever', 0.0, 3600.0, read_only=True),
+    'timeout_action': ParamInfo('brake | zero: what the motor driver does on timeout',
                                 read_only=True),
+    'brake_torque_nm': ParamInfo('largest braking torque per wheel [N·m]', 1e-6, 1e4,
+                                 read_only=True),
+    'odom_noise.*': ParamInfo('odometry noise σ: position_m [m], heading_rad [rad], '
+                              'wheel_speed_rad_s [rad/s]', 0.0, 1e3, read_only=True),
+    'odom_latency_s': ParamInfo('odometry latency [s] (whole control periods)', 0.0, 60.0,
+                                read_only=True),
+    'odom_dropout': ParamInfo('probability that an odometry sample is lost', 0.0, 1.0,
+                              read_only=True),
+    'seed': ParamInfo('seed of the odometry noise and dropout', 0, 2 ** 62, read_only=True),
     'duration_s': ParamInfo('stop advancing at this sim time [s]; 0 = run forever', 0.0, 1e9,
                             read_only=True),
     'frame_id': ParamInfo('odometry frame', read_only=True),
     'child_frame_id': ParamInfo('body frame', read_only=True),
 }
 WAIT_REPORT_S = 1.0
+StepListener = Callable[[int, State, Tuple[float, float]], None]
 
 
 class PlantNode(TwmrNode):
-    """Thin ROS wrapper around ``Plant`` (module docstring)."""
+    """Thin ROS wrapper around ``Plant``, ``CommandWatchdog`` and ``OdometryChannel``."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('plant_node', **kwargs)
-        defaults = packaged_defaults('plant_node', NODE_DEFAULTS)
-        flat = declare_all(self, defaults, PARAMETERS)
+        flat = declare_all(self, packaged_defaults('plant_node', NODE_DEFAULTS), PARAMETERS)
         try:
             self.plant = Plant(plant_config_from_parameters(flat))
             self._period_ns = period_ns(flat['control_rate_hz'], 'plant_node.control_rate_hz')
             if self._period_ns % self.plant.config.step_ns:
                 raise ParameterError('plant_node.control_rate_hz: the control period must be '
                                      'a whole number of plant steps (rate_hz)')
+            self.watchdog = CommandWatchdog(self.plant, watchdog_config_from_parameters(flat))
+            self.channel = OdometryChannel(odometry_faults_from_parameters(flat),
+                                           self._period_ns, self.plant.config.robot)
             self._lockstep = bool(flat['lockstep'])
             rtf = positive('plant_node.real_time_factor', flat['real_time_factor'])
-            self._command_timeout_ns = round(1e9 * positive(
-                'plant_node.command_timeout_s', flat['command_timeout_s']))
             self._end_ns = round(1e9 * non_negative('plant_node.duration_s', flat['duration_s']))
-            self._timeout_action = choice('plant_node.timeout_action', flat['timeout_action'],
-                                          ('zero', 'brake'))
         except ParameterError as exc:
             raise TwmrError(str(exc)) from None
 
@@ -102,7 +118,7 @@ class PlantNode(TwmrNode):
         self._truth_pub = self.publisher(Odometry, 'ground_truth', reliable)
         self._joints_pub = self.publisher(JointState, 'joint_states', reliable)
         self._torque_sub = self.subscription(Float64MultiArray, 'wheel_torques',
-                                                    self._on_torque, reliable)
+                                             self._on_torque, reliable)
         self._clock_msg = ClockMsg()
         self._odom_msg = Odometry()
         self._truth_msg = Odometry()
@@ -114,14 +130,15 @@ class PlantNode(TwmrNode):
 
         self.refused_commands = 0
         self.steps = 0
-        self.published = 0  # states published (each on /clock, odom, ground_truth, joints)
-        self._command: Tuple[float, float] = (0.0, 0.0)
-        self._command_ns: Optional[int] = None
+        self.published = 0       # states on /clock, ground_truth and joint_states
+        self.published_odom = 0  # odometry messages (fewer with dropout or latency)
+        self.done = False        # duration_s reached and its last step reported
         self._waiting_since: Optional[float] = None
         self._started = False
         self._last_warning = -math.inf
-        # In-process observers (``twmr run``): f(t_ns, true state, applied torque) per publish.
-        self.state_listeners: List[Callable[[int, State, Tuple[float, float]], None]] = []
+        # In-process observers (``twmr run``): f(t_ns, true state, torque in force from t_ns)
+        # once per control period, when that torque is decided.
+        self.step_listeners: List[StepListener] = []
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(WAIT_REPORT_S, self._report_waiting, clock=steady)
         if self._lockstep:
@@ -130,14 +147,19 @@ class PlantNode(TwmrNode):
             self.create_timer(self._period_ns * 1e-9 / rtf, self._free_running_step, clock=steady)
             self._publish_state()
 
+    @property
+    def finished(self) -> bool:
+        """True once ``duration_s`` (if set) is reached: the plant then stays where it is."""
+        return 0 < self._end_ns <= self.plant.t_ns
+
     # ------------------------------------------------------------ publishing
-    def _publish_state(self) -> None:
+    def _publish_state(self) -> bool:
+        """Publish the state at the plant's time; True when odometry went out with it."""
         t_ns = self.plant.t_ns
         x, y, phi, v, omega, theta_r, theta_l = state = self.plant.state
         ns_to_stamp(self._clock_msg.clock, t_ns)
         self._clock_pub.publish(self._clock_msg)
         self._truth_pub.publish(fill_odometry(self._truth_msg, t_ns, x, y, phi, v, omega))
-        self._odom_pub.publish(fill_odometry(self._odom_msg, t_ns, x, y, phi, v, omega))
         joints = self._joints_msg
         ns_to_stamp(joints.header.stamp, t_ns)
         robot = self.plant.config.robot
@@ -146,9 +168,35 @@ class PlantNode(TwmrNode):
         joints.effort = list(self.plant.applied_torque)
         self._joints_pub.publish(joints)
         self.published += 1
-        for listener in self.state_listeners:
-            listener(t_ns, state, self.plant.applied_torque)
+        measurement = self.channel.measure(t_ns, state)
+        if measurement is None:
+            return False
+        stamp_ns, (x, y, phi, v, omega) = measurement[0], measurement[1][:5]
+        self._odom_pub.publish(fill_odometry(self._odom_msg, stamp_ns, x, y, phi, v, omega))
+        self.published_odom += 1
         self._waiting_since = time.monotonic()
+        return True
+
+    def _step(self, command: Optional[Tuple[float, float]]) -> bool:
+        """Take ``command`` (None: none arrived), report the torque in force from now,
+        advance one control period under the watchdog and publish; True when odometry went
+        out (so a reply is due)."""
+        if command is not None:
+            self.watchdog.command(*command)
+        torque = self.watchdog.torque()
+        for listener in self.step_listeners:
+            listener(self.plant.t_ns, self.plant.state, torque)
+        if self.finished:
+            self.done = True
+            return False
+        self.watchdog.advance(self._period_ns)
+        self.steps += 1
+        return self._publish_state()
+
+    def _run_until_reply_due(self, published: bool) -> None:
+        """Lockstep: with no odometry out, no reply can come, so keep stepping."""
+        while not published and not self.done:
+            published = self._step(None)
 
     def _start_when_connected(self) -> None:
         if self._started:
@@ -158,10 +206,10 @@ class PlantNode(TwmrNode):
             return
         self._started = True
         self._start_timer.cancel()
-        self._publish_state()
+        self._run_until_reply_due(self._publish_state())
 
     def _report_waiting(self) -> None:
-        if not self._lockstep:
+        if not self._lockstep or self.done:
             return
         self._start_when_connected()
         if not self._started:
@@ -194,31 +242,16 @@ class PlantNode(TwmrNode):
         if command is None:
             return
         if not self._lockstep:
-            self._command, self._command_ns = command, self.plant.t_ns
+            self.watchdog.command(*command)
             return
-        if not self._started or self._waiting_since is None:
+        if self._waiting_since is None or self.done:
             return  # not a reply to a published state
         self._waiting_since = None
-        if self.finished:
-            return
-        self.plant.advance(command[0], command[1], self._period_ns)
-        self.steps += 1
-        self._publish_state()
-
-    @property
-    def finished(self) -> bool:
-        """True once ``duration_s`` (if set) is reached: the plant then stays where it is."""
-        return 0 < self._end_ns <= self.plant.t_ns
+        self._run_until_reply_due(self._step(command))
 
     def _free_running_step(self) -> None:
-        if self.finished:
-            return
-        fresh = (self._command_ns is not None
-                 and self.plant.t_ns - self._command_ns <= self._command_timeout_ns)
-        tau_r, tau_l = self._command if fresh else (0.0, 0.0)
-        self.plant.advance(tau_r, tau_l, self._period_ns)
-        self.steps += 1
-        self._publish_state()
+        if not self.done:
+            self._step(None)
 
 
 def main(args: Optional[List[str]] = None) -> int:
