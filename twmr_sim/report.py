@@ -19,7 +19,7 @@ from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
 
-from twmr_sim.bag.reader import BagMessage, BagReader, deserialize
+from twmr_sim.bag.reader import BagMessage, BagReader
 from twmr_sim.errors import BagError
 from twmr_sim.metrics import compute_metrics
 from twmr_sim.outputs import staged_output, write_metrics, write_timeseries
