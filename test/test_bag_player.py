@@ -71,7 +71,8 @@ class Collector:
 
         def run():
             try:
-                result['stats'] = play_bag(bag, options, context=self.node.context, **kwargs)
+                result['stats'] = play_bag(bag, options, context=self.node.context,
+                                           freeze_gc=True, **kwargs)
             except BaseException as exc:  # handed to the test thread
                 result['error'] = exc
 

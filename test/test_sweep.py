@@ -78,6 +78,7 @@ def robustness_sweep():
     ([], SHORT, 128),                                      # the paper: both bands settle
     ([], SHORT, 7),                                        # windows not dividing the run
     (['controller_node.switching=sat'], 20.0, 10_000),     # smooth v: tiny std; one window
+    (['controller_node.switching=sat'], 20.0, 64),         # std/mean ~ 2e-7 over windows
     (['plant_node.initial_pose.phi_deg=80.0'], SHORT, 50),  # bands not reached: None
     ([], 8.0, 128),                                        # no sample after 10 s: None
 ])
@@ -119,8 +120,11 @@ def test_batch_of_mixed_structures_equals_single_runs():
                  ['plant_node.odom_noise.position_m=0.001']]   # odometry faults: run alone
     scenarios = [Scenario.load(overrides=o, duration_s=SHORT) for o in overrides]
     for scenario, outcome in zip(scenarios, run_batch(scenarios)):
-        # np.tanh (SIMD) and math.tanh may differ in the last bit: hence not 1e-15
-        assert_metrics_close(run_offline(scenario).metrics(), outcome.metrics, rtol=1e-9)
+        # np.tanh (SIMD) and math.tanh may differ in the last bit, and with a boundary
+        # layer v_std is ~2e-7 of v: an ulp of v is ~1e-10 of v_std
+        tanh = scenario.controller.switching == 'tanh'
+        assert_metrics_close(run_offline(scenario).metrics(), outcome.metrics,
+                             rtol=1e-8 if tanh else 1e-12)
 
 
 def test_chunk_size_does_not_change_results():

@@ -319,8 +319,8 @@ class OnlineMetrics:
     """``compute_metrics`` for a batch of runs, fed a window of samples at a time.
 
     Keeps O(batch) numbers: counts, running sums of squares, maxima, a pairwise-combined
-    mean and variance of v (Chan et al.), total variation with the last torques, and per
-    settling band the time after the last violation. Samples must come in time order; the
+    mean and variance of v (Chan et al., shifted by the first steady v), total variation
+    with the last torques, and per settling band the time after the last violation. Samples must come in time order; the
     steady window is t > ``STEADY_AFTER_S``, as in ``compute_metrics``.
     """
 
@@ -343,7 +343,11 @@ class OnlineMetrics:
         self.distance_max = np.full(size, -np.inf)
         self.heading_square_sum = zeros.copy()
         self.v_sum = zeros.copy()
-        self.v_mean = zeros.copy()     # running mean and sum of squared deviations of v
+        # Running mean and sum of squared deviations of v − v_shift, v_shift the first steady
+        # v: v is ~5e6 times its std with a boundary layer, and unshifted block means would
+        # carry rounding errors of that order relative to the std.
+        self.v_shift: Optional[np.ndarray] = None
+        self.v_mean = zeros.copy()
         self.v_m2 = zeros.copy()
         self.torque_variation = np.zeros((2, size))
         self.last_torque: Optional[np.ndarray] = None
@@ -401,10 +405,12 @@ class OnlineMetrics:
         self.distance_max = np.maximum(self.distance_max, np.max(distance, axis=0))
         self.heading_square_sum += _running_sum(e3[start:] ** 2)
         v_steady = v[start:]
-        block_sum = _running_sum(v_steady)
-        self.v_sum += block_sum
-        block_mean = block_sum / count
-        block_m2 = _running_sum((v_steady - block_mean) ** 2)
+        self.v_sum += _running_sum(v_steady)
+        if self.v_shift is None:
+            self.v_shift = v_steady[0].copy()
+        deviation = v_steady - self.v_shift
+        block_mean = _running_sum(deviation) / count
+        block_m2 = _running_sum((deviation - block_mean) ** 2)
         total = self.steady_samples + count
         delta = block_mean - self.v_mean
         self.v_mean = self.v_mean + delta * (count / total)

@@ -14,3 +14,8 @@ Modules:
 
 Importing this package imports nothing from ROS.
 """
+
+
+def one_line(exc: BaseException) -> str:
+    """Return an exception's message on one line (rclpy's name errors span three)."""
+    return ' '.join(line.strip() for line in str(exc).splitlines()[:2] if line.strip())

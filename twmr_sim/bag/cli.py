@@ -134,7 +134,7 @@ def _play(args: argparse.Namespace) -> int:
     stop = _Stop()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        stats = play_bag(reader, options, stop=stop)
+        stats = play_bag(reader, options, stop=stop, freeze_gc=True)
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)

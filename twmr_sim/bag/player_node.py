@@ -18,6 +18,7 @@ SIGTERM stop playback; the exit code is then 0.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import gc
 from pathlib import Path
 import signal
 import sys
@@ -32,7 +33,7 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 from rclpy.context import Context
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -40,6 +41,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
+from twmr_sim.bag import one_line
 from twmr_sim.bag.player import (
     playback_origin,
     playback_qos,
@@ -139,10 +141,10 @@ class PlayerNode(Node):
         self._clock_publisher: Optional[Publisher] = None
         try:
             self._configure(bag, options or PlayOptions())
-        except ParameterException as exc:
+        except (ParameterException, NameValidationException) as exc:
             name = self.get_name()
             self.destroy_node()
-            raise ParameterError(f'{name}: {exc}') from None
+            raise ParameterError(f'{name}: {one_line(exc)}') from None
         except BaseException:
             self.destroy_node()
             raise
@@ -336,7 +338,8 @@ class _StopFlag:
 
 def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = None, *,
              context: Optional[Context] = None, stop: Optional[StopSignal] = None,
-             node_name: str = 'player', **node_kwargs: Any) -> PlayStats:
+             node_name: str = 'player', freeze_gc: bool = False,
+             **node_kwargs: Any) -> PlayStats:
     """Play a bag and return what was published.
 
     Args:
@@ -346,6 +349,9 @@ def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = No
             down here (without signal handlers).
         stop: Ends playback when set (needed to end a ``loop``).
         node_name: The player node's name.
+        freeze_gc: Before playing, collect garbage and freeze what exists (``gc.freeze``)
+            until the end, so that a collection of a large heap cannot hold back a message
+            by tens of ms. Process-wide: for command-line use and tests.
         **node_kwargs: Passed to ``PlayerNode``.
 
     Raises:
@@ -362,7 +368,14 @@ def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = No
                           **node_kwargs)
         try:
             matched = node.wait_for_subscribers()
-            stats = node.play(stop)
+            if freeze_gc:
+                gc.collect()
+                gc.freeze()
+            try:
+                stats = node.play(stop)
+            finally:
+                if freeze_gc:
+                    gc.unfreeze()
             stats.subscribers_matched = matched
             return stats
         finally:
@@ -383,6 +396,8 @@ def run_player(*, args: Optional[Sequence[str]] = None, **node_kwargs: Any) -> P
         node = PlayerNode(context=context, **node_kwargs)
         try:
             matched = node.wait_for_subscribers()
+            gc.collect()
+            gc.freeze()  # short collections while playing (see play_bag)
             stats = node.play(stop)
             stats.subscribers_matched = matched
             return stats

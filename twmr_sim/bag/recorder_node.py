@@ -43,7 +43,7 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -52,6 +52,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+from rclpy.validate_topic_name import validate_topic_name
 from rosbags.interfaces import (
     Qos,
     QosDurability,
@@ -61,6 +62,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 
+from twmr_sim.bag import one_line
 from twmr_sim.bag.reader import message_type, MissingMessageTypeError
 from twmr_sim.bag.recorder import BagWriter, request_qos, WriterOptions
 from twmr_sim.errors import ParameterError, TwmrError
@@ -173,13 +175,20 @@ class RecorderNode(Node):
         try:
             self._configure(topics, all_topics, output, writer_options or WriterOptions(),
                             queue_depth, discovery_period)
-        except ParameterException as exc:
+        except (ParameterException, NameValidationException) as exc:
             name = self.get_name()
-            super().destroy_node()
-            raise ParameterError(f'{name}: {exc}') from None
+            self._abandon()
+            raise ParameterError(f'{name}: {one_line(exc)}') from None
         except BaseException:
-            super().destroy_node()
+            self._abandon()
             raise
+
+    def _abandon(self) -> None:
+        """Undo a construction that failed half-way."""
+        writer = getattr(self, '_writer', None)
+        if writer is not None:
+            writer.close()
+        super().destroy_node()
 
     def _configure(self, topics: Optional[Sequence[str]], all_topics: bool,
                    output: 'Optional[str | Path]', options: WriterOptions, queue_depth: int,
@@ -222,6 +231,8 @@ class RecorderNode(Node):
         self.all_topics = bool(all_value)
         self.queue_depth = int(depth)
         requested = [t for t in (topic_values or []) if t] or list(DEFAULT_TOPICS)
+        for name in requested:
+            validate_topic_name(name)
         #: Full names of the topics to record (empty when recording all topics).
         self.wanted_topics: tuple[str, ...] = () if self.all_topics else tuple(
             dict.fromkeys(self.resolve_topic_name(t) for t in requested))
