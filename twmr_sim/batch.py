@@ -320,8 +320,9 @@ class OnlineMetrics:
 
     Keeps O(batch) numbers: counts, running sums of squares, maxima, a pairwise-combined
     mean and variance of v (Chan et al., shifted by the first steady v), total variation
-    with the last torques, and per settling band the time after the last violation. Samples must come in time order; the
-    steady window is t > ``STEADY_AFTER_S``, as in ``compute_metrics``.
+    with the last torques, and per settling band the time after the last violation.
+    Samples must come in time order; the steady window is t > ``STEADY_AFTER_S``, as in
+    ``compute_metrics``.
     """
 
     def __init__(self, size: int) -> None:

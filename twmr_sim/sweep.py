@@ -762,6 +762,9 @@ def sweep_summary(result: SweepResult) -> Dict[str, Any]:
             failures.append({'index': index, 'status': status(outcome),
                              'reason': outcome.failure, 'failed_at_s': outcome.failed_at_s,
                              'parameters': values, 'set': override_strings(values)})
+    duration = spec.duration_s
+    if duration is None:  # the base scenario's path duration
+        duration = Scenario.from_parameters(spec.base_files()).duration_s
     return {
         'spec': str(spec.path) if spec.path else None,
         'description': spec.description,
@@ -769,7 +772,7 @@ def sweep_summary(result: SweepResult) -> Dict[str, Any]:
         'scenario': str(spec.scenario) if spec.scenario is not None else None,
         'variants': len(result.outcomes),
         'seed': spec.seed,
-        'duration_s': spec.duration_s,
+        'duration_s': duration,
         'engine': result.engine,
         'workers': result.workers,
         'chunk_size': result.chunk_size,
@@ -803,7 +806,7 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         lines += [summary['description'].strip(), '']
     lines += [
         f"{summary['variants']} variants (seed {summary['seed']}, base {summary['base']}, "
-        f"duration {summary['duration_s'] or 'the path'} s): {summary['ok']} ok, "
+        f"{summary['duration_s']:g} s each): {summary['ok']} ok, "
         f"{summary['failed']} failed, {summary['invalid']} invalid.",
         f"Engine {summary['engine']}, {summary['workers']} worker(s), chunks of "
         f"{summary['chunk_size']}: {summary['wall_s']:.1f} s wall "
