@@ -176,9 +176,9 @@ def test_truncated_mcap_reads_complete_chunks(tmp_path):
     texts = [m.data for m in reader.messages()]
     assert len(texts) == count
     assert texts == [serialize_message(String(data=f'message {i:05d}')) for i in range(count)]
-    # Everything but the chunk the cut runs through (< 4096 bytes of records) is there.
-    record = 9 + 22 + len(serialize_message(String(data='message 00000')))
-    assert count >= MESSAGES // 2 - 2 * (4096 // record + 1)
+    # Message-level recovery: the first message not read did not fit before the cut.
+    first_lost = serialize_message(String(data=f'message {count:05d}'))
+    assert first_lost not in lone.read_bytes()
 
 
 def test_bag_directory_with_cut_file_and_metadata(tmp_path):

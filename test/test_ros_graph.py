@@ -82,7 +82,9 @@ def test_cli_run_through_ros_writes_what_offline_writes(tmp_path):
     ros_out, offline_out = tmp_path / 'ros', tmp_path / 'offline'
     assert cli.main(['run', '--out', str(ros_out), '--duration', '3', '--no-bag']) == 0
     assert cli.main(['run', '--offline', '--out', str(offline_out), '--duration', '3']) == 0
-    assert sorted(p.name for p in ros_out.iterdir()) == ['metrics.json', 'timeseries.csv']
+    ros_files = sorted(p.name for p in ros_out.iterdir())
+    assert ros_files == sorted(p.name for p in offline_out.iterdir())  # no bag with --no-bag
+    assert {'metrics.json', 'timeseries.csv'} <= set(ros_files)
 
     ros_header = (ros_out / 'timeseries.csv').read_text().splitlines()[0]
     assert ros_header == (offline_out / 'timeseries.csv').read_text().splitlines()[0]

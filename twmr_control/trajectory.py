@@ -114,8 +114,8 @@ class Trajectory:
         travelled = s - self._arc_starts[index]  # type: ignore[attr-defined]
         if travelled > segment.length and index == len(self.segments) - 1:
             return self._end  # type: ignore[attr-defined,no-any-return]
-        x, y, phi = _advance(*self._starts[index], segment.curvature,  # type: ignore[attr-defined]
-                             travelled)
+        start = self._starts[index]  # type: ignore[attr-defined]
+        x, y, phi = _advance(start[0], start[1], start[2], segment.curvature, travelled)
         return ReferencePoint(x, y, phi, self.speed, self.speed * segment.curvature)
 
     def poses(self, spacing: float = 0.05) -> List[Tuple[float, float, float]]:

@@ -2,8 +2,9 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The offline runner: plant at its rate, controller sampled at its rate with zero-order hold.
 
-``ClosedLoop`` holds the three parts and the step functions; the ROS graph (plant, path and
-controller nodes) calls the very same ones, so a lockstep ROS run reproduces this one.
+The loop calls ``Plant.advance``, ``Trajectory.sample`` and ``control_step``; the ROS graph
+(plant, path and controller nodes) calls the very same ones, so a lockstep ROS run
+reproduces this one.
 
 With odometry faults (``Scenario.odometry.active``) the controller sees what an
 ``OdometryChannel`` publishes instead of the truth and the plant runs under its

@@ -17,13 +17,14 @@ to ``pkg/msg/Type`` (rosbag2 once wrote ``pkg/Type``).
 
 Truncated files (recovery):
     An ``.mcap`` file without a valid footer and summary (cut by a crash, a SIGKILL or a full
-    disk) is scanned record by record from the start. Every complete top-level record is
-    used: a chunk counts only if all of its bytes are there, so what is readable is every
-    message of every complete chunk (and every unchunked message) before the cut; the record
-    that the cut runs through and anything after it are dropped. Such a file is reported in
-    ``BagReader.recovered_files``. Only a file with no readable message at all raises
-    ``BagError`` (if the bag has nothing else). The messages of a recovered file are held in
-    memory, so recovery suits files up to a few hundred MB; complete files are streamed.
+    disk) is scanned record by record from the start. Every complete record is used: all
+    messages of the complete chunks (and unchunked messages) before the cut and, where the
+    cut runs through an uncompressed chunk (this project writes no other kind), each message
+    of that chunk that ends before the cut; of a compressed chunk cut short nothing can be
+    decoded. Such a file is reported in ``BagReader.recovered_files``. Only a file with no
+    readable message at all raises ``BagError`` (if the bag has nothing else). The messages
+    of a recovered file are held in memory, so recovery suits files up to a few hundred MB;
+    complete files are streamed.
 
 Every failure raises ``twmr_sim.errors.BagError`` with a one-line message that names the file
 and says what is missing or wrong.
@@ -47,10 +48,11 @@ from typing import (
     Mapping,
     NamedTuple,
     Optional,
-    Sequence,
 )
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
@@ -80,8 +82,10 @@ __all__ = [
 METADATA_FILE = 'metadata.yaml'
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 _OP_FOOTER = 0x02
-_OP_DATA_END = 0x0F
+_OP_CHUNK = 0x06
 _RECORD_HEADER = struct.Struct('<BQ')
+# Chunk record body: message start and end time, uncompressed size, uncompressed CRC.
+_CHUNK_FIXED = struct.Struct('<QQQI')
 _MAX_METADATA_VERSION = 9
 # Errors a damaged record can raise inside the mcap library while it is being decoded.
 _DECODE_ERRORS = (McapError, struct.error, ValueError, EOFError, LookupError, OSError)
@@ -371,7 +375,15 @@ class _McapFile:
                 elif isinstance(record, Channel):
                     self.channels[record.id] = self._channel_info(record, schemas)
         except EndOfFile:
-            pass
+            if end < size:  # the cut runs through the record at ``end``
+                for record in self._cut_chunk_records(stream, end, size):
+                    if isinstance(record, Message):
+                        messages.append((record.log_time, record.channel_id,
+                                         bytes(record.data)))
+                    elif isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        self.channels[record.id] = self._channel_info(record, schemas)
         except _DECODE_ERRORS:
             # A damaged record: keep what came before it, as for a cut file.
             self.truncated = True
@@ -384,6 +396,46 @@ class _McapFile:
         if messages:
             self.start_ns = messages[0][0]
             self.end_ns = messages[-1][0]
+
+    @staticmethod
+    def _cut_chunk_records(stream: BinaryIO, position: int, size: int) -> list[Any]:
+        """Complete records inside an uncompressed chunk that the end of the file cuts.
+
+        Message-level recovery: a compressed chunk cut short cannot be decoded, so it gives
+        nothing; an uncompressed one (as this project writes them) gives every record that
+        ends before the cut.
+        """
+        stream.seek(position)
+        cut = stream.read(size - position)
+        if len(cut) < _RECORD_HEADER.size or cut[0] != _OP_CHUNK:
+            return []
+        offset = _RECORD_HEADER.size + _CHUNK_FIXED.size
+        if len(cut) < offset + 4:
+            return []
+        (name_length,) = struct.unpack_from('<I', cut, offset)
+        offset += 4
+        compression = cut[offset:offset + name_length]
+        offset += name_length + 8  # the compression name, then the records' length
+        if compression != b'' or len(cut) < offset:
+            return []
+        records: list[Any] = []
+        while offset + _RECORD_HEADER.size <= len(cut):
+            opcode, length = _RECORD_HEADER.unpack_from(cut, offset)
+            body_start = offset + _RECORD_HEADER.size
+            if body_start + length > len(cut):
+                break
+            body = ReadDataStream(io.BytesIO(cut[body_start:body_start + length]))
+            try:
+                if opcode == Opcode.MESSAGE:
+                    records.append(Message.read(body, length))
+                elif opcode == Opcode.SCHEMA:
+                    records.append(Schema.read(body))
+                elif opcode == Opcode.CHANNEL:
+                    records.append(Channel.read(body))
+            except _DECODE_ERRORS:
+                break
+            offset = body_start + length
+        return records
 
     def messages(self, topics: Optional[set[str]], start_ns: Optional[int]
                  ) -> Iterator[BagMessage]:
@@ -642,8 +694,3 @@ class BagReader:
         for message in self.messages(topics):
             yield message, deserialize(message.data, message.type)
 
-
-def topic_types(reader: BagReader, topics: Optional[Sequence[str]] = None) -> dict[str, str]:
-    """``{topic: type}`` for the given topics (default: all) of an open bag."""
-    names = reader.require_topics(topics) if topics is not None else list(reader.topics)
-    return {name: reader.topics[name].type for name in names}

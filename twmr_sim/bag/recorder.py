@@ -29,6 +29,9 @@ names (``reliable``, ``transient_local``, …) in ``metadata.yaml`` and a YAML s
 in each MCAP channel's metadata, beside ``topic_type_hash``.
 
 The writer is not thread-safe: call it from one thread (one executor) at a time.
+
+The MCAP storage reuses rosbags' ``McapWriter`` (its chunk, index and summary code) and sets
+its attributes itself; that ties this module to rosbags 0.11, which the tests cover.
 """
 from __future__ import annotations
 
