@@ -99,7 +99,8 @@ def cli_run(tmp_path_factory):
 def test_cli_run_exit_code_and_files(cli_run):
     code, out = cli_run
     assert code == 0
-    assert sorted(p.name for p in out.iterdir()) == ['metrics.json', 'timeseries.csv']
+    assert sorted(p.name for p in out.iterdir()) == ['metrics.json', 'parameters.yaml',
+                                                     'timeseries.csv']
     assert not [p for p in out.parent.iterdir() if p.name.startswith('.')]  # no staging left
 
 
