@@ -34,7 +34,8 @@ setup(
         ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
         ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
     ],
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags', 'mcap', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'mcap>=1.6,<2',
+                      'matplotlib'],
     extras_require={
         'wheels': JAZZY_WHEELS,
         'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',

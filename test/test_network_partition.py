@@ -1,0 +1,718 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""A real network partition between the plant and the controller (root only).
+
+Namespace P runs the free-running ``plant_node`` and a recorder (ground_truth, joint_states,
+wheel_torques as received in P, /clock); namespace C runs ``path_node``, ``controller_node``
+and a recorder (odom, reference, wheel_torques, controller_node/state). One veth pair joins
+them (``netns.VethPair``); DDS runs over UDPv4 only, so the veth is the only way across
+(checked: no Fast DDS shared memory in any child, traffic on the veth counters, nothing
+crosses while the link is down).
+
+Once the robot tracks the path, the plant's veth goes down for ``CUT_S`` seconds (of wall and
+of sim time) and comes back; the run goes on for ``AFTER_S`` seconds of sim time. Then, from
+the bags, for ``timeout_action`` ``brake`` and ``zero`` (one run each, shared by the tests):
+
+* the plant holds the last command for ``command_timeout_s`` of sim time, then applies its
+  timeout action: ``brake`` stops both wheels before the link returns, ``zero`` coasts
+  (kinetic energy conserved: the plant is frictionless);
+* the controller, with no odometry for ``odom_timeout_s`` of wall time, sends exactly one
+  [0.0, 0.0] command and counts one odometry timeout in ~/state;
+* after the link returns the tracking error (ground_truth and reference joined by stamp) is
+  back under 1 cm within ``RECOVERY_BOUND_S`` and stays there;
+* the torque peak after the restore, against the start-up transient of the paper run.
+
+Times: the recorders stamp each message with the wall time it was taken; the plant's sim time
+at a wall instant is read off P's /clock (log time → stamp). The plant steps on a steady timer
+at ``real_time_factor`` 1.0, so on a loaded machine sim time may lag; each bound is on the
+clock it belongs to (the watchdog's on sim time, the controller's on wall time).
+
+The recorders join a few tenths of a second after the plant starts (they subscribe once they
+see a publisher), so the run's own start-up is not in the bags; the start-up yardstick is the
+paper run's, computed offline with the same step functions (``run_offline``, ~92 N·m at t = 0).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import io
+import json
+import math
+from pathlib import Path
+import struct
+import time
+from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
+
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+import numpy as np
+import pytest
+
+from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, Side, VethPair
+from twmr_control.controller_node import STATE_FIELDS
+from twmr_control.tracking import tracking_error
+from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
+from twmr_sim.dynamics import inertia_matrix
+from twmr_sim.errors import BagError
+from twmr_sim.ros_common import read_odometry, stamp_to_ns
+from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
+from twmr_sim.scenario import Scenario
+
+TAG = 'part'
+PAPER = ['--params-file', 'config/paper.yaml']
+COMMAND_TIMEOUT_S = 0.3      # plant watchdog [s of sim time]
+ODOM_TIMEOUT_S = 0.3         # controller [s of wall time]
+BRAKE_TORQUE_NM = 20.0       # plant_node default, passed explicitly
+CUT_S = 3.0                  # link down at least this long, in wall and in sim time [s]
+AFTER_S = 6.0                # run on this long after the restore [s of sim time]
+FLUSH_PERIOD_S = 0.2         # recorders: a message is on disk this soon after it is taken
+POLL_S = 0.5
+IDLE_CPU = 0.2               # share of a core below which a started process counts as idle
+IDLE_TIMEOUT_S = 60.0
+NICENESS = 0
+TRACKING_TIMEOUT_S = 120.0   # start-up: processes, discovery, start-up transient; loaded box
+PHASE_TIMEOUT_S = 60.0       # the cut, in sim time, on a loaded box
+STOP_GRACE_S = 20.0          # per process, SIGINT to exit
+# "Tracking": the controller's own |(e1, e2)| below this for TRACKING_HOLD_S of stamps.
+TRACKING_M = 0.005
+TRACKING_HOLD_S = 1.0
+# A message published just before the cut may still be taken just after it.
+IN_FLIGHT_S = 0.1
+# The command is applied from the plant step after its arrival; joint_states' stamp and
+# the recorder's clock add a period each. Margin around the sim time of the timeout [s].
+STEP_MARGIN_S = 0.03
+# Cruising at v_r = 0.05 m/s the wheels turn at v_r / r ≈ 0.31 rad/s.
+MOVING_RAD_S = 0.15
+STANDSTILL_RAD_S = 1e-3
+# The brake gives at most BRAKE_TORQUE_NM per wheel, so from |η| it takes at least
+# μ_max |η| / τ_brake to stop (μ_max the largest eigenvalue of M̄), then its ~8 ms slow mode
+# (Plant.brake_gain) to get under STANDSTILL_RAD_S. Bound: twice that, plus 0.1 s.
+BRAKE_SETTLE_S = 0.1
+# Coasting on τ = 0: V̄ is skew (Eq. 12), so ½ ηᵀ M̄ η is constant but for RK4's error.
+ENERGY_TOLERANCE = 0.01
+# The controller checks its odometry age every 50 ms on the steady clock; the rest is load.
+ZERO_COMMAND_LATE_S = 0.5
+# Recovery. Linearised about the path, the kinematic controller (Eq. 18) closes e1 at
+# C1 = 10 1/s, while e2 and e3 obey ė2 = v_r e3, ė3 = −C2 v_r e2 − C3 e3: poles
+# s² + C3 s + C2 v_r² = 0, i.e. −0.85 1/s and −0.047 1/s for the paper's gains at
+# v_r = 0.05 m/s. A cross-track offset left by the cut therefore decays with a time
+# constant of ~21 s (``slow_time_constant_s``). After FAST_S the fast modes are gone; from the
+# cross-track error e2 then, the error is under TRACKED_M within
+# SLOW_MARGIN · τ_slow · ln(e2 / TRACKED_M) + SLOW_GRACE_S, and the run goes on until it is
+# (RECOVERY_WALL_TIMEOUT_S of wall time at most).
+TRACKED_M = 0.01
+FAST_S = 4.0
+SLOW_MARGIN = 1.3
+SLOW_GRACE_S = 2.0
+RECOVERY_WALL_TIMEOUT_S = 240.0
+LEFT_BEHIND_M = 0.03
+PEAK_FACTOR = 1.1
+ACTIONS = ('brake', 'zero')
+STATE_INDEX = {name: index for index, name in enumerate(STATE_FIELDS)}
+P_TOPICS = ('/ground_truth', '/joint_states', '/wheel_torques', '/clock')
+C_TOPICS = ('/odom', '/reference', '/wheel_torques', '/controller_node/state')
+
+
+# --- processes -------------------------------------------------------------------------------
+
+class Graph:
+    """The five processes of the scenario, their two bags, and the tails of those bags."""
+
+    def __init__(self, pair: VethPair, folder: Path, timeout_action: str) -> None:
+        self.pair = pair
+        self.folder = folder
+        self.p_bag = folder / 'bag_p'
+        self.c_bag = folder / 'bag_c'
+        self.p_tail = BagTail(self.p_bag, ['/clock'])
+        self.c_tail = BagTail(self.c_bag, ['/reference', '/controller_node/state'])
+        self.timeout_action = timeout_action
+        self.processes: List[NamespacedProcess] = []
+
+    def _start(self, name: str, side: Side, args: Sequence[str]) -> NamespacedProcess:
+        peer = self.pair.controller if side is self.pair.plant else self.pair.plant
+        env = ros_env(side, peer, self.folder / 'log' / name)
+        process = NamespacedProcess(name, side, args, env, self.folder, NICENESS)
+        self.processes.append(process)
+        return process
+
+    def _recorder(self, name: str, side: Side, bag: Path,
+                  topics: Sequence[str]) -> NamespacedProcess:
+        return self._start(name, side, [
+            '-m', 'twmr_sim.bag.recorder_node', '--ros-args', '-p', f'output:={bag}',
+            '-p', f'topics:=[{", ".join(topics)}]', '-p', f'flush_period:={FLUSH_PERIOD_S}'])
+
+    def start_controller_side(self) -> List[NamespacedProcess]:
+        """C: its recorder, path_node and controller_node (idle until odometry comes)."""
+        side = self.pair.controller
+        # With the paper file a plain -p loses against the node's own section (see
+        # test_nodes_by_hand), so every override is node-qualified.
+        return [self._recorder('recorder_c', side, self.c_bag, C_TOPICS),
+                self._start('path_node', side,
+                            ['-m', 'twmr_control.path_node', '--ros-args', *PAPER]),
+                self._start('controller_node', side, [
+                    '-m', 'twmr_control.controller_node', '--ros-args', *PAPER,
+                    '-p', f'controller_node:odom_timeout_s:={ODOM_TIMEOUT_S}'])]
+
+    def start_plant_recorder(self) -> List[NamespacedProcess]:
+        return [self._recorder('recorder_p', self.pair.plant, self.p_bag, P_TOPICS)]
+
+    def start_plant(self) -> List[NamespacedProcess]:
+        """P: the plant, free-running: it steps from the moment it exists."""
+        return [self._start('plant_node', self.pair.plant, [
+            '-m', 'twmr_sim.plant_node', '--ros-args', *PAPER,
+            '-p', 'plant_node:lockstep:=false', '-p', 'plant_node:real_time_factor:=1.0',
+            '-p', f'plant_node:command_timeout_s:={COMMAND_TIMEOUT_S}',
+            '-p', f'plant_node:timeout_action:={self.timeout_action}',
+            '-p', f'plant_node:brake_torque_nm:={BRAKE_TORQUE_NM}'])]
+
+    def assert_running(self) -> None:
+        for process in self.processes:
+            assert process.running(), (
+                f'{process.name} exited early ({process.process.returncode}):\n'
+                f'{process.stderr[-3000:]}')
+
+    def stop(self) -> Dict[str, Optional[int]]:
+        """SIGINT to every process (recorders last), then wait for each (kill if need be)."""
+        order = sorted(self.processes, key=lambda p: p.name.startswith('recorder'))
+        for process in order:
+            process.interrupt()
+        return {process.name: process.stop() for process in order}
+
+    def wait_for(self, what: str, check: Callable[[], Optional[str]], timeout_s: float) -> None:
+        """Poll the bags and ``check`` (None: done, else what it sees) every POLL_S, up to
+        ``timeout_s``; fails naming ``what`` and the last thing seen."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self.p_tail.poll()
+            self.c_tail.poll()
+            status = check()
+            if status is None:
+                return
+            self.assert_running()
+            assert time.monotonic() < deadline, \
+                f'{what}: not reached after {timeout_s:g} s ({status})'
+            time.sleep(POLL_S)
+
+    def wait_until_idle(self, processes: Sequence[NamespacedProcess]) -> None:
+        """Until each of ``processes`` is past its start-up (imports, node set-up, discovery)
+        and uses less than IDLE_CPU of a core: the start-up of five Python processes on two
+        cores otherwise delays the first control periods by tenths of a second."""
+        previous = {p.name: p.cpu_seconds() for p in processes}
+        since = [time.monotonic()]
+
+        def idle() -> Optional[str]:
+            now = time.monotonic()
+            if now - since[0] < POLL_S / 2:
+                return 'measuring'
+            busy = {}
+            for process in processes:
+                used = process.cpu_seconds()
+                busy[process.name] = (used - previous[process.name]) / (now - since[0])
+                previous[process.name] = used
+            since[0] = now
+            if all(share < IDLE_CPU for share in busy.values()):
+                return None
+            return ', '.join(f'{name} {share:.0%} CPU' for name, share in busy.items())
+
+        self.wait_for(f'{", ".join(p.name for p in processes)} idle', idle, IDLE_TIMEOUT_S)
+
+
+# --- bags ------------------------------------------------------------------------------------
+
+class BagTail:
+    """The messages of some topics of a bag still being written, read incrementally.
+
+    The recorder writes whole MCAP chunks (every FLUSH_PERIOD_S); each ``poll`` parses only
+    the complete top-level records added since the last one, so polling costs what was
+    written since, not the whole file (a full recovery read of a 40 s bag takes ~1 s of
+    CPU, which on a 2-core box would stall the very nodes under test).
+    """
+
+    _RECORD_HEADER = struct.Struct('<BQ')
+    _FOOTER = 0x02
+
+    def __init__(self, bag: Path, topics: Sequence[str]) -> None:
+        self.bag = bag
+        self.topics = set(topics)
+        self.messages: Dict[str, List[Tuple[int, Any]]] = {t: [] for t in topics}
+        self._offset = len(MCAP_MAGIC)
+        self._channels: Dict[int, Tuple[str, str]] = {}   # id → (topic, type)
+        self._schemas: Dict[int, str] = {}                # id → type
+
+    def poll(self) -> None:
+        """Read what was added: (log time [ns], message) appended per topic."""
+        files = sorted(self.bag.glob('*.mcap'))
+        if not files:
+            return
+        with files[0].open('rb') as stream:  # no splitting: one file
+            stream.seek(self._offset)
+            data = stream.read()
+        end = 0
+        while end + self._RECORD_HEADER.size <= len(data):
+            opcode, length = self._RECORD_HEADER.unpack_from(data, end)
+            if opcode == self._FOOTER or end + self._RECORD_HEADER.size + length > len(data):
+                break
+            end += self._RECORD_HEADER.size + length
+        if end == 0:
+            return
+        reader = StreamReader(io.BytesIO(data[:end]), skip_magic=True, record_size_limit=None)
+        for record in reader.records:
+            if isinstance(record, Channel):
+                schema = self._schemas.get(record.schema_id, '')
+                self._channels[record.id] = (record.topic, schema)
+            elif isinstance(record, Schema):
+                self._schemas[record.id] = normalize_type_name(record.name)
+            elif isinstance(record, Message):
+                topic, type_name = self._channels.get(record.channel_id, ('', ''))
+                if topic in self.topics:
+                    self.messages[topic].append(
+                        (record.log_time, deserialize(bytes(record.data), type_name)))
+        self._offset += end
+
+    def states(self) -> np.ndarray:
+        """controller_node/state rows so far (STATE_FIELDS columns)."""
+        rows = [list(m.data) for _, m in self.messages['/controller_node/state']]
+        return np.array(rows).reshape(-1, len(STATE_FIELDS))
+
+    def clock_span_s(self, after_wall_ns: int) -> Optional[Tuple[float, float]]:
+        """(first, last) /clock stamp [s] among messages logged after a wall time [ns]."""
+        stamps = [stamp_to_ns(m.clock) * 1e-9 for t, m in self.messages['/clock']
+                  if t >= after_wall_ns]
+        return (stamps[0], stamps[-1]) if stamps else None
+
+
+Poses = Dict[int, Tuple[float, float, float]]
+
+
+def poses_by_stamp(entries: List[Tuple[int, Any]]) -> Poses:
+    poses = {}
+    for _, msg in entries:
+        t_ns, x, y, phi, _, _ = read_odometry(msg)
+        poses[t_ns] = (x, y, phi)
+    return poses
+
+
+@dataclass
+class Recording:
+    """Both bags as arrays; wall times [s] relative to ``wall0_ns``, sim times [s]."""
+
+    wall0_ns: int
+    clock_wall: np.ndarray        # P /clock: log time
+    clock_sim: np.ndarray         #   and stamp
+    joints_sim: np.ndarray        # P joint_states: stamp
+    wheel_speed: np.ndarray       #   η [rad/s], (n, 2)
+    wheel_effort: np.ndarray      #   applied torque [N·m], (n, 2)
+    truth: Poses                  # P ground_truth by stamp [ns]
+    p_torque_wall: np.ndarray     # P wheel_torques (as received in P): log time
+    p_torque: np.ndarray          #   [τ_r, τ_l] [N·m], (n, 2)
+    reference: Poses              # C reference by stamp [ns]
+    odom_wall: np.ndarray         # C odom: log time
+    c_torque_wall: np.ndarray     # C wheel_torques: log time
+    c_torque: np.ndarray          #   [τ_r, τ_l] [N·m], (n, 2)
+    state_wall: np.ndarray        # C controller_node/state: log time
+    state: np.ndarray             #   rows of STATE_FIELDS
+
+    @classmethod
+    def load(cls, p_bag: Path, c_bag: Path, wall0_ns: int) -> 'Recording':
+        topics: Dict[str, List[Tuple[int, Any]]] = {}
+        for bag, names in ((p_bag, P_TOPICS), (c_bag, C_TOPICS)):
+            side = 'p' if bag == p_bag else 'c'
+            for name in names:
+                topics[side + name] = []
+            for message, msg in BagReader(bag).deserialized(names):
+                topics[side + message.topic].append((message.log_time_ns, msg))
+
+        def wall(key: str) -> np.ndarray:
+            return np.array([(t - wall0_ns) * 1e-9 for t, _ in topics[key]])
+
+        def pairs(key: str, values: Callable[[Any], Sequence[float]]) -> np.ndarray:
+            return np.array([list(values(m)) for _, m in topics[key]]).reshape(-1, 2)
+
+        return cls(
+            wall0_ns=wall0_ns,
+            clock_wall=wall('p/clock'),
+            clock_sim=np.array([stamp_to_ns(m.clock) * 1e-9 for _, m in topics['p/clock']]),
+            joints_sim=np.array([stamp_to_ns(m.header.stamp) * 1e-9
+                                 for _, m in topics['p/joint_states']]),
+            wheel_speed=pairs('p/joint_states', lambda m: m.velocity),
+            wheel_effort=pairs('p/joint_states', lambda m: m.effort),
+            truth=poses_by_stamp(topics['p/ground_truth']),
+            p_torque_wall=wall('p/wheel_torques'),
+            p_torque=pairs('p/wheel_torques', lambda m: m.data),
+            reference=poses_by_stamp(topics['c/reference']),
+            odom_wall=wall('c/odom'),
+            c_torque_wall=wall('c/wheel_torques'),
+            c_torque=pairs('c/wheel_torques', lambda m: m.data),
+            state_wall=wall('c/controller_node/state'),
+            state=np.array([list(m.data) for _, m in topics['c/controller_node/state']]
+                           ).reshape(-1, len(STATE_FIELDS)),
+        )
+
+    def sim_at(self, wall_s: float) -> float:
+        """The plant's sim time [s] at a wall instant (relative to wall0_ns), from /clock."""
+        return float(np.interp(wall_s, self.clock_wall, self.clock_sim))
+
+    def tracking_errors(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Stamps [s] with both truth and reference, and |(e1, e2)| [m] there (Eq. 13)."""
+        stamps = sorted(set(self.truth) & set(self.reference))
+        errors = [math.hypot(*tracking_error(*self.truth[s], *self.reference[s])[:2])
+                  for s in stamps]
+        return np.array(stamps) * 1e-9, np.array(errors)
+
+
+# --- the scenario ----------------------------------------------------------------------------
+
+@dataclass
+class Partition:
+    """One run: its recording, the cut and restore instants, measured figures."""
+
+    timeout_action: str
+    folder: Path
+    rec: Recording
+    facts: Dict[str, Any]
+    cut_wall: float
+    restore_wall: float
+    cut_sim: float
+    restore_sim: float
+    figures: Dict[str, Any] = field(default_factory=dict)
+
+    def note(self, **figures: Any) -> None:
+        """Keep measured figures (also written to figures.json in the run's folder)."""
+        self.figures.update(figures)
+        (self.folder / 'figures.json').write_text(
+            json.dumps(self.figures, indent=1, default=float))
+
+
+def slow_time_constant_s() -> float:
+    """τ of the slow cross-track mode of Eq. 18 linearised on a straight path [s]."""
+    scenario = Scenario.load()
+    gains, v_r = scenario.controller.gains, scenario.trajectory.speed
+    stiffness = gains.C2 * v_r ** 2
+    # s² + C3 s + C2 v_r² = 0; the root nearer zero (both real for the paper's gains)
+    slow_pole = (gains.C3 - math.sqrt(max(gains.C3 ** 2 - 4.0 * stiffness, 0.0))) / 2.0
+    return 1.0 / slow_pole
+
+
+def recovery_bound_s(cross_track_m: float) -> float:
+    """Time after the restore [s] by which the error is under TRACKED_M, given the largest
+    |e2| [m] seen in the second after FAST_S (module constants)."""
+    decades = math.log(max(cross_track_m / TRACKED_M, 1.0))
+    return FAST_S + SLOW_MARGIN * slow_time_constant_s() * decades + SLOW_GRACE_S
+
+
+def run_partition(pair: VethPair, folder: Path, timeout_action: str) -> Partition:
+    """Start the graph, wait for tracking, cut, restore, run on, stop; load the bags.
+
+    After the restore it runs AFTER_S of sim time, and with ``brake`` on until the
+    controller's own error has been under TRACKED_M for TRACKING_HOLD_S, or until
+    ``recovery_bound_s`` (plus a second) has passed.
+    """
+    graph = Graph(pair, folder, timeout_action)
+    facts: Dict[str, Any] = {}
+    wall0_ns = time.time_ns()
+    try:
+        controller_side = graph.start_controller_side()
+        # The latched reference in C's bag: recorder_c and path_node are up and matched.
+        graph.wait_for('reference in C\'s bag', lambda: None if graph.c_tail.messages[
+            '/reference'] else 'no reference recorded yet', IDLE_TIMEOUT_S)
+        graph.wait_until_idle(controller_side)
+        graph.wait_until_idle(graph.start_plant_recorder())
+        graph.start_plant()
+
+        def tracking() -> Optional[str]:
+            states = graph.c_tail.states()
+            if len(states) == 0:
+                return 'no controller output yet'
+            t = states[:, STATE_INDEX['t']]
+            error = np.hypot(states[:, STATE_INDEX['e1']], states[:, STATE_INDEX['e2']])
+            recent = error[t >= t[-1] - TRACKING_HOLD_S].max()
+            if t[-1] - t[0] >= 2.0 * TRACKING_HOLD_S and recent < TRACKING_M:
+                return None
+            return (f'controller output from t = {t[0]:.2f} to {t[-1]:.2f} s, error up to '
+                    f'{recent * 1e3:.1f} mm in the last {TRACKING_HOLD_S:g} s')
+
+        graph.wait_for('tracking', tracking, TRACKING_TIMEOUT_S)
+        facts['tracking_after_wall_s'] = (time.time_ns() - wall0_ns) * 1e-9
+        facts['shared_memory'] = {p.name: p.shared_memory_files() for p in graph.processes}
+        facts['veth_before_cut'] = {'plant': pair.plant.counters(),
+                                    'controller': pair.controller.counters()}
+
+        cut_ns = time.time_ns()
+        pair.cut()
+
+        def cut_long_enough() -> Optional[str]:
+            span = graph.p_tail.clock_span_s(cut_ns)
+            waited = (time.time_ns() - cut_ns) * 1e-9
+            simulated = 0.0 if span is None else span[1] - span[0]
+            if waited >= CUT_S and simulated >= CUT_S:
+                return None
+            return f'{waited:.2f} s of wall time, {simulated:.2f} s of sim time in P'
+
+        graph.wait_for('the cut', cut_long_enough, PHASE_TIMEOUT_S)
+        restore_ns = time.time_ns()
+        pair.restore()
+        restore_sim: List[float] = []
+
+        def ran_on() -> Optional[str]:
+            if not restore_sim:
+                span = graph.p_tail.clock_span_s(restore_ns)
+                if span is None:
+                    return 'no /clock in P after the restore yet'
+                restore_sim.append(span[0])
+            start = restore_sim[0]
+            states = graph.c_tail.states()
+            t = states[:, STATE_INDEX['t']] if len(states) else np.zeros(0)
+            last = t[-1] if len(t) else -math.inf
+            seen = f'controller output up to t = {last:.2f} s, link back at t = {start:.2f} s'
+            if last < start + AFTER_S:
+                return seen
+            if timeout_action != 'brake':
+                return None
+            first_slow = (t >= start + FAST_S) & (t <= start + FAST_S + 1.0)
+            bound = recovery_bound_s(np.abs(states[first_slow, STATE_INDEX['e2']]).max())
+            error = np.hypot(states[:, STATE_INDEX['e1']], states[:, STATE_INDEX['e2']])
+            recent = error[t >= last - TRACKING_HOLD_S].max()
+            if recent < TRACKED_M or last >= start + bound + 1.0:
+                return None
+            return f'{seen}, error {recent * 1e3:.1f} mm (bound {bound:.1f} s after it)'
+
+        graph.wait_for('the run after the restore', ran_on, RECOVERY_WALL_TIMEOUT_S)
+    finally:
+        codes = graph.stop()
+    assert codes == {p.name: 0 for p in graph.processes}, \
+        {p.name: (codes[p.name], p.stderr[-2000:]) for p in graph.processes if codes[p.name]}
+    for process in graph.processes:
+        assert 'Traceback' not in process.stderr, f'{process.name}:\n{process.stderr}'
+    facts['stderr'] = {p.name: p.stderr for p in graph.processes}
+    rec = Recording.load(graph.p_bag, graph.c_bag, wall0_ns)
+    cut_wall, restore_wall = (cut_ns - wall0_ns) * 1e-9, (restore_ns - wall0_ns) * 1e-9
+    run = Partition(timeout_action, folder, rec, facts, cut_wall, restore_wall,
+                    rec.sim_at(cut_wall), rec.sim_at(restore_wall))
+    run.note(timeout_action=timeout_action,
+             tracking_after_wall_s=facts['tracking_after_wall_s'],
+             first_state_sim_s=float(rec.state[0, STATE_INDEX['t']]),
+             cut_sim_s=run.cut_sim, cut_in_wall_s=restore_wall - cut_wall,
+             cut_in_sim_s=run.restore_sim - run.cut_sim,
+             run_after_restore_sim_s=float(rec.state[-1, STATE_INDEX['t']]) - run.restore_sim)
+    return run
+
+
+@pytest.fixture(scope='module')
+def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
+    """``partition_runs(action)``: the run with that timeout action, made on first use in
+    namespaces of its own (removed right after it, also on failure) and shared by the tests.
+    Skips only when network namespaces cannot be made here."""
+    reason = netns_unavailable(TAG)
+    if reason is not None:
+        pytest.skip(f'network namespaces cannot be created here: {reason}')
+    remove_stale(TAG)
+    done: Dict[str, Any] = {}
+
+    def partition(action: str) -> Partition:
+        if action not in done:
+            pair = VethPair.create(TAG)
+            try:
+                done[action] = run_partition(
+                    pair, tmp_path_factory.mktemp(f'partition-{action}'), action)
+            except Exception as exc:  # one failed run fails each of its tests, once run
+                done[action] = exc
+            finally:
+                pair.remove()
+            assert not pair.leftovers(), f'namespaces left behind: {pair.leftovers()}'
+        result = done[action]
+        if isinstance(result, Exception):
+            raise result
+        return result
+
+    yield partition
+    for action, run in done.items():
+        if isinstance(run, Partition):
+            print(f'\n{action}: {json.dumps(run.figures, default=float)}')
+
+
+@pytest.fixture(scope='module')
+def paper_start_up_peak_nm() -> float:
+    """max |τ| of the paper run's start-up (offline, same step functions) [N·m]."""
+    result = run_offline(Scenario.load(duration_s=3.0))
+    columns = [TIMESERIES_COLUMNS.index('tau_r'), TIMESERIES_COLUMNS.index('tau_l')]
+    return float(np.abs(result.timeseries[:, columns]).max())
+
+
+def first_index(condition: np.ndarray) -> Optional[int]:
+    hits = np.flatnonzero(condition)
+    return int(hits[0]) if len(hits) else None
+
+
+# --- the tests -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('action', ACTIONS)
+def test_dds_crosses_only_the_veth(partition_runs, action):
+    """UDPv4 only: no child maps Fast DDS shared memory; the veth carries the traffic, and
+    nothing crosses while it is down."""
+    run = partition_runs(action)
+    rec = run.rec
+    assert run.facts['shared_memory'] == {name: [] for name in run.facts['shared_memory']}, \
+        f'Fast DDS shared memory in use (FASTDDS_BUILTIN_TRANSPORTS not honoured?): ' \
+        f'{run.facts["shared_memory"]}'
+    for side, (rx, tx) in run.facts['veth_before_cut'].items():
+        assert rx > 100_000 and tx > 100_000, f'{side} veth: rx {rx} B, tx {tx} B'
+    cut = (run.cut_wall + IN_FLIGHT_S, run.restore_wall)
+    odom = (rec.odom_wall > cut[0]) & (rec.odom_wall < cut[1])
+    assert not odom.any(), f'{odom.sum()} odometry messages reached C during the cut'
+    commands = (rec.p_torque_wall > cut[0]) & (rec.p_torque_wall < cut[1])
+    assert not commands.any(), f'{commands.sum()} commands reached P during the cut'
+    run.note(veth_before_cut=run.facts['veth_before_cut'])
+
+
+@pytest.mark.parametrize('action', ACTIONS)
+def test_plant_holds_the_last_command_then_applies_the_timeout_action(partition_runs, action):
+    run = partition_runs(action)
+    rec = run.rec
+    last = int(np.flatnonzero(rec.p_torque_wall < run.restore_wall)[-1])
+    held_command = rec.p_torque[last]
+    timeout_sim = rec.sim_at(rec.p_torque_wall[last]) + COMMAND_TIMEOUT_S
+    cut = (rec.joints_sim >= run.cut_sim) & (rec.joints_sim <= run.restore_sim)
+    speed = np.abs(rec.wheel_speed)
+    at_cut = first_index(cut)
+    assert at_cut is not None, 'no joint_states during the cut'
+    assert speed[at_cut].min() > MOVING_RAD_S, f'not moving at the cut: η = {speed[at_cut]}'
+
+    # held: exactly the last command, until command_timeout_s after it arrived
+    held = cut & (rec.joints_sim < timeout_sim - STEP_MARGIN_S)
+    assert held.any()
+    np.testing.assert_allclose(rec.wheel_effort[held], np.broadcast_to(
+        held_command, rec.wheel_effort[held].shape), rtol=0.0, atol=1e-9,
+        err_msg='the plant did not hold the last command')
+    after = cut & (rec.joints_sim > timeout_sim + STEP_MARGIN_S)
+    at_timeout = first_index(after)
+    assert at_timeout is not None, 'the command never timed out during the cut'
+    timeout_speed = speed[at_timeout].max()
+    run.note(held_command_nm=held_command.tolist(), speed_at_cut_rad_s=speed[at_cut].tolist(),
+             speed_at_timeout_rad_s=timeout_speed)
+
+    if action == 'brake':
+        effort = np.abs(rec.wheel_effort[after]).max()
+        assert effort <= BRAKE_TORQUE_NM + 1e-9, f'brake torque {effort:.2f} N·m'
+        still = first_index(cut & (speed.max(axis=1) < STANDSTILL_RAD_S))
+        assert still is not None, (
+            f'the wheels did not stop before the link returned: max |η| stayed ≥ '
+            f'{speed[cut].max(axis=1).min():.4f} rad/s')
+        stopped_sim = rec.joints_sim[still]
+        assert speed[cut & (rec.joints_sim >= stopped_sim)].max() < STANDSTILL_RAD_S, \
+            'the wheels moved again before the link returned'
+        mu_max = np.linalg.eigvalsh(inertia_matrix(Scenario.load().plant.robot)).max()
+        bound = 2.0 * mu_max * timeout_speed / BRAKE_TORQUE_NM + BRAKE_SETTLE_S
+        run.note(standstill_after_cut_s=stopped_sim - run.cut_sim,
+                 standstill_after_timeout_s=stopped_sim - timeout_sim,
+                 standstill_bound_s=bound)
+        assert timeout_sim - STEP_MARGIN_S <= stopped_sim <= timeout_sim + bound, (
+            f'standstill at t = {stopped_sim:.3f} s; the command timed out at '
+            f't = {timeout_sim:.3f} s (bound {bound:.3f} s)')
+    else:
+        assert np.all(rec.wheel_effort[after] == 0.0), 'the zero action applied a torque'
+        inertia = inertia_matrix(Scenario.load().plant.robot)
+        eta = rec.wheel_speed[after]
+        energy = 0.5 * np.einsum('ni,ij,nj->n', eta, inertia, eta)
+        run.note(coast_energy_j=[float(energy.min()), float(energy.max())],
+                 coast_speed_at_restore_rad_s=speed[after][-1].tolist())
+        assert energy.min() > 0.0 and speed[after][-1].max() > MOVING_RAD_S, \
+            'not coasting: the wheels stopped'
+        assert energy.max() - energy.min() <= ENERGY_TOLERANCE * energy.max(), \
+            f'kinetic energy not conserved while coasting: {energy.min()}..{energy.max()} J'
+
+
+@pytest.mark.parametrize('action', ACTIONS)
+def test_controller_sends_one_zero_command_after_its_odometry_timeout(partition_runs, action):
+    run = partition_runs(action)
+    rec = run.rec
+    in_cut = (rec.c_torque_wall > run.cut_wall) & (rec.c_torque_wall < run.restore_wall)
+    zero = in_cut & np.all(rec.c_torque == 0.0, axis=1)
+    assert zero.sum() == 1, f'{zero.sum()} zero-torque commands during the cut (expected 1)'
+    zero_wall = rec.c_torque_wall[zero][0]
+    later = in_cut & (rec.c_torque_wall > zero_wall)
+    assert not later.any(), f'{later.sum()} commands after the zero command during the cut'
+    silence = zero_wall - rec.odom_wall[rec.odom_wall < zero_wall].max()
+    run.note(zero_command_after_last_odometry_s=silence)
+    assert ODOM_TIMEOUT_S <= silence <= ODOM_TIMEOUT_S + ZERO_COMMAND_LATE_S, \
+        f'zero command {silence:.3f} s after the last odometry (timeout {ODOM_TIMEOUT_S} s)'
+
+    timeouts = rec.state[:, STATE_INDEX['odom_timeouts']]
+    before = timeouts[rec.state_wall < run.cut_wall]
+    after = timeouts[rec.state_wall > run.restore_wall]
+    assert len(before) and len(after), 'no controller state before the cut or after it'
+    run.note(odom_timeouts_before_after=[before[-1], after[0]])
+    assert after[0] >= 1 and after[0] == before[-1] + 1, \
+        f'odom_timeouts {before[-1]:g} before the cut, {after[0]:g} after it (expected +1)'
+
+
+@pytest.mark.parametrize('action', ACTIONS)
+def test_controller_restarts_its_integral_from_zero_when_odometry_returns(partition_runs,
+                                                                          action):
+    """S = e_v + K_v ∫ e_v (Eq. 21) with the integral (a left sum over the stamps) restarted
+    at the first odometry after the restore, read off the controller's own ~/state."""
+    run = partition_runs(action)
+    rec = run.rec
+    kv = np.array(Scenario.load().controller.gains.K_v)
+    e_v = rec.state[:, [STATE_INDEX['e_v1'], STATE_INDEX['e_v2']]]
+    s = rec.state[:, [STATE_INDEX['s1'], STATE_INDEX['s2']]]
+    t = rec.state[:, STATE_INDEX['t']]
+    integral_term = s - e_v
+    before = rec.state_wall < run.cut_wall
+    assert np.abs(integral_term[before][-1]).max() > 1e-6, 'no integral to restart'
+    after = np.flatnonzero(rec.state_wall > run.restore_wall)
+    window = after[t[after] <= t[after[0]] + 1.0]
+    dt = np.diff(t[window])[:, None]
+    expected = kv * np.vstack([np.zeros((1, 2)), np.cumsum(e_v[window][:-1] * dt, axis=0)])
+    np.testing.assert_allclose(integral_term[window], expected, rtol=1e-9, atol=1e-12,
+                               err_msg='the integral did not restart from zero')
+    torque = np.abs(rec.c_torque).max(axis=1)
+    run.note(integral_before_cut=integral_term[before][-1].tolist(),
+             restore_peak_nm=float(torque[rec.c_torque_wall > run.restore_wall].max()))
+
+
+def test_tracking_error_recovers_after_the_restore(partition_runs):
+    """With ``brake``: back under 1 cm within the bound of the kinematic loop's slow mode."""
+    run = partition_runs('brake')
+    rec = run.rec
+    stamps, errors = rec.tracking_errors()
+    since = stamps >= run.restore_sim
+    assert since.any() and stamps[since][-1] >= run.restore_sim + AFTER_S - 0.5, \
+        'ground_truth and reference stop short of the end of the run'
+    worst = float(errors[since].max())
+    t = rec.state[:, STATE_INDEX['t']]
+    first_slow = (t >= run.restore_sim + FAST_S) & (t <= run.restore_sim + FAST_S + 1.0)
+    cross_track = float(np.abs(rec.state[first_slow, STATE_INDEX['e2']]).max())
+    bound = recovery_bound_s(cross_track)
+    bad = np.flatnonzero(since & (errors >= TRACKED_M))
+    recovered = stamps[bad[-1] + 1] if len(bad) and bad[-1] + 1 < len(stamps) else (
+        math.inf if len(bad) else run.restore_sim)
+    run.note(error_after_restore_max_m=worst, cross_track_after_fast_m=cross_track,
+             recovery_s=recovered - run.restore_sim, recovery_bound_s=bound,
+             slow_time_constant_s=slow_time_constant_s())
+    assert worst > LEFT_BEHIND_M, f'the stopped robot was only {worst * 1e3:.1f} mm off'
+    assert recovered - run.restore_sim <= bound, (
+        f'tracking error under {TRACKED_M * 1e3:g} mm for good only '
+        f'{recovered - run.restore_sim:.2f} s after the restore (bound {bound:.1f} s for '
+        f'{cross_track * 1e3:.1f} mm cross-track error at {FAST_S:g} s); now '
+        f'{errors[-1] * 1e3:.1f} mm')
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    'FINDING: the peak after the restore is the fresh-start law (integral 0) answering the '
+    'error the cut left — the reference ran on in sim time while the robot stood, and the '
+    'last (sign-chattering) command held for command_timeout_s moved it by up to ~0.15 m '
+    'either way — so it is 0.6 to 2 × the paper start-up peak depending on that chatter phase'))
+def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_runs,
+                                                                     paper_start_up_peak_nm):
+    run = partition_runs('brake')
+    rec = run.rec
+    torque = np.abs(rec.c_torque).max(axis=1)
+    after = rec.c_torque_wall > run.restore_wall
+    restore_peak = float(torque[after].max())
+    first = np.flatnonzero(rec.state_wall > run.restore_wall)[0]
+    run.note(restore_peak_nm=restore_peak, paper_start_up_peak_nm=paper_start_up_peak_nm,
+             tracking_peak_nm=float(torque[rec.c_torque_wall < run.cut_wall].max()),
+             error_at_restore_e1_e2_e3=rec.state[first, [STATE_INDEX['e1'], STATE_INDEX['e2'],
+                                                         STATE_INDEX['e3']]].tolist())
+    assert restore_peak <= PEAK_FACTOR * paper_start_up_peak_nm, (
+        f'peak torque after the restore {restore_peak:.1f} N·m > {PEAK_FACTOR:g} × the '
+        f'paper start-up peak {paper_start_up_peak_nm:.1f} N·m')
