@@ -42,6 +42,7 @@ import struct
 import time
 from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
 
+from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 import numpy as np
@@ -254,8 +255,7 @@ class BagTail:
             end += self._RECORD_HEADER.size + length
         if end == 0:
             return
-        reader = StreamReader(io.BytesIO(data[:end]), skip_magic=True, record_size_limit=None)
-        for record in reader.records:
+        for record in self._records(data[:end]):
             if isinstance(record, Channel):
                 schema = self._schemas.get(record.schema_id, '')
                 self._channels[record.id] = (record.topic, schema)
@@ -267,6 +267,15 @@ class BagTail:
                     self.messages[topic].append(
                         (record.log_time, deserialize(bytes(record.data), type_name)))
         self._offset += end
+
+    @staticmethod
+    def _records(data: bytes) -> Iterator[Any]:
+        """The records in ``data`` (whole top-level records), chunks opened."""
+        reader = StreamReader(io.BytesIO(data), skip_magic=True, record_size_limit=None)
+        try:
+            yield from reader.records
+        except EndOfFile:  # the stream reader's way of saying "no footer yet"
+            return
 
     def states(self) -> np.ndarray:
         """controller_node/state rows so far (STATE_FIELDS columns)."""

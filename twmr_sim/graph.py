@@ -207,8 +207,8 @@ def run_graph(scenario: Scenario, executor: str = 'single',
         if bag is None:
             return graph.result(graph.run())
         from twmr_sim.bag.recorder_node import RecorderNode
-        recorder = RecorderNode(output=bag, context=context, parameter_overrides=[
-            Parameter('use_sim_time', value=True)])
+        recorder = RecorderNode(output=bag, context=context, qos_event_warnings=False,
+                                parameter_overrides=[Parameter('use_sim_time', value=True)])
         graph.add_recorder(recorder)
         wall = graph.run()
         graph.drain(recorder)

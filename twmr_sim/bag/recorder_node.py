@@ -43,6 +43,7 @@ from rcl_interfaces.msg import (
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -170,8 +171,13 @@ class RecorderNode(Node):
     def __init__(self, topics: Optional[Sequence[str]] = None, all_topics: bool = False,
                  output: 'Optional[str | Path]' = None, *, node_name: str = 'recorder',
                  writer_options: Optional[WriterOptions] = None, queue_depth: int = 1000,
-                 discovery_period: float = 0.5, **node_kwargs: Any) -> None:
+                 discovery_period: float = 0.5, qos_event_warnings: bool = True,
+                 **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
+        # Without rclpy's default QoS-event handlers (see twmr_sim.ros_common.TwmrNode): the
+        # in-process simulation, whose endpoints are known to match, records faster.
+        self._event_callbacks = None if qos_event_warnings else SubscriptionEventCallbacks(
+            use_default_callbacks=False)
         try:
             self._configure(topics, all_topics, output, writer_options or WriterOptions(),
                             queue_depth, discovery_period)
@@ -314,7 +320,8 @@ class RecorderNode(Node):
             name, type_name, offered_qos=offered, type_hash=_type_hash(publishers[0]))
         record = _Recorded(name, type_name, connection)
         record.subscription = self.create_subscription(
-            msg_class, name, self._make_callback(record, msg_class), qos, raw=True)
+            msg_class, name, self._make_callback(record, msg_class), qos, raw=True,
+            event_callbacks=self._event_callbacks)
         self._recorded[name] = record
         return True
 
