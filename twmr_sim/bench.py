@@ -27,6 +27,7 @@ import json
 import os
 from pathlib import Path
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -327,6 +328,63 @@ def bench_latency(samples: int) -> List[Row]:
              'max': 1e3 * latencies[-1], 'repeats': len(latencies)}]
 
 
+def bench_recorder(messages: int, repeats: int) -> List[Row]:
+    """Small messages (Float64MultiArray of 2) published in bursts of 200 and recorded by a
+    ``RecorderNode`` on the same executor; messages/s of the whole, counted only when none
+    was lost."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+    from twmr_sim.bag.recorder_node import RecorderNode
+
+    rates, lost = [], []
+    for _ in range(repeats):
+        context = Context()
+        rclpy.init(context=context)
+        folder = Path(tempfile.mkdtemp(prefix='twmr-bench-bag-'))
+        try:
+            node = rclpy.create_node('bench_talker', context=context)
+            publisher = node.create_publisher(Float64MultiArray, 'bench_recorder', QoSProfile(
+                depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+            recorder = RecorderNode(['bench_recorder'], output=folder / 'bag', context=context,
+                                    qos_event_warnings=False)
+            executor = _executor('single', context)
+            executor.add_node(node)
+            executor.add_node(recorder)
+            recorder.wait_until_ready(executor, timeout_sec=30.0)
+            while publisher.get_subscription_count() < 1:
+                executor.spin_once(timeout_sec=0.05)
+            topic = recorder.resolve_topic_name('bench_recorder')
+            msg = Float64MultiArray()
+            msg.data = [1.0, 2.0]
+            started = time.perf_counter()
+            for burst in range(0, messages, 200):
+                for _ in range(min(200, messages - burst)):
+                    publisher.publish(msg)
+                target = burst + min(200, messages - burst)
+                deadline = time.monotonic() + 10.0
+                while recorder.received_counts().get(topic, 0) < target \
+                        and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.01)
+            elapsed = time.perf_counter() - started
+            received = recorder.received_counts().get(topic, 0)
+            lost.append(messages - received)
+            if received == messages:
+                rates.append(messages / elapsed)
+            executor.shutdown()
+            recorder.destroy_node()
+            node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=context)
+            shutil.rmtree(folder, ignore_errors=True)
+    if not rates:
+        return [{'name': 'recorder: small messages/s, zero loss (one process)', 'unit': 'msg/s',
+                 'error': f'messages were lost in every repeat ({lost})'}]
+    return [_summary('recorder: small messages/s, zero loss (one process)', 'msg/s', rates,
+                     lost=lost)]
+
+
 # ------------------------------------------------------------------ table
 
 
@@ -340,6 +398,7 @@ BENCHES: Dict[str, Callable[[bool], List[Row]]] = {
     'cross_process': lambda quick: bench_cross_process(2.0 if quick else 10.0,
                                                        1 if quick else 3),
     'latency': lambda quick: bench_latency(100 if quick else 1000),
+    'recorder': lambda quick: bench_recorder(2000 if quick else 50000, 1 if quick else 3),
 }
 
 
