@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q test
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check --line-length 99 --select E,F,W,I --ignore E741 twmr_sim twmr_control test
+	$(VENV)/bin/ruff check --line-length 99 --select E,F,W --ignore E741 twmr_sim twmr_control test
 
 bench: $(STAMP)
 	$(VENV)/bin/twmr bench

@@ -73,16 +73,29 @@ def _info_for(name: str, table: Mapping[str, ParamInfo]) -> ParamInfo:
     return ParamInfo(name)
 
 
+def descriptor(description: str, kind: Optional[int] = None, *,
+               float_range: Optional[Tuple[float, float]] = None,
+               int_range: Optional[Tuple[int, int]] = None,
+               read_only: bool = False) -> ParameterDescriptor:
+    """A ParameterDescriptor with an optional closed range (step 0: no grid)."""
+    result = ParameterDescriptor(description=description, read_only=read_only)
+    if kind is not None:
+        result.type = kind
+    if float_range is not None:
+        result.floating_point_range = [FloatingPointRange(
+            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
+    if int_range is not None:
+        result.integer_range = [IntegerRange(
+            from_value=int(int_range[0]), to_value=int(int_range[1]), step=0)]
+    return result
+
+
 def _descriptor(name: str, value: Any, info: ParamInfo) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(name=name, description=info.description,
-                                     read_only=info.read_only)
-    if info.low is not None and isinstance(value, float):
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(info.low), to_value=float(info.high), step=0.0)]
-    elif info.low is not None and isinstance(value, int) and not isinstance(value, bool):
-        descriptor.integer_range = [IntegerRange(
-            from_value=int(info.low), to_value=int(info.high), step=0)]
-    return descriptor
+    bounds = None if info.low is None else (info.low, info.high)
+    is_int = isinstance(value, int) and not isinstance(value, bool)
+    return descriptor(info.description, read_only=info.read_only,
+                      float_range=bounds if isinstance(value, float) else None,
+                      int_range=bounds if is_int else None)  # type: ignore[arg-type]
 
 
 def packaged_defaults(node_name: str, extra: Mapping[str, Any]) -> Flat:
@@ -190,6 +203,21 @@ def diagonal_covariance(variances: Sequence[float]) -> List[float]:
     return covariance
 
 # ---------------------------------------------------------------- main()
+
+
+class StopFlag:
+    """A SIGINT/SIGTERM handler that only sets a flag: a loop checks ``is_set()`` and ends
+    cleanly, so no exception lands in the middle of, say, a bag write."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.requested = True
+
+    def is_set(self) -> bool:
+        return self.requested
+
 
 
 def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:

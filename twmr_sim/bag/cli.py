@@ -105,16 +105,6 @@ def _record(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Stop:
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        self.requested = True
-
-    def is_set(self) -> bool:
-        return self.requested
-
 
 def _play(args: argparse.Namespace) -> int:
     from twmr_sim.bag.player import PlayOptions
@@ -130,8 +120,9 @@ def _play(args: argparse.Namespace) -> int:
         reader.require_topics(options.topics)
 
     from twmr_sim.bag.player_node import play_bag
+    from twmr_sim.ros_common import StopFlag
 
-    stop = _Stop()
+    stop = StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         stats = play_bag(reader, options, stop=stop, freeze_gc=True)

@@ -17,6 +17,7 @@ SIGTERM stop playback; the exit code is then 0.
 """
 from __future__ import annotations
 
+from functools import partial
 from dataclasses import dataclass, field
 import gc
 from pathlib import Path
@@ -25,12 +26,7 @@ import sys
 import time
 from typing import Any, Optional, Protocol, Sequence
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-)
+from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.context import Context
 from rclpy.exceptions import NameValidationException, ParameterException
@@ -51,8 +47,12 @@ from twmr_sim.bag.player import (
 )
 from twmr_sim.bag.reader import BagReader, message_type, MissingMessageTypeError
 from twmr_sim.errors import BagError, ParameterError, TwmrError
+from twmr_sim.ros_common import descriptor, StopFlag
 
 __all__ = ['PlayerNode', 'PlayStats', 'main', 'play_bag']
+
+_descriptor = partial(descriptor, read_only=True)  # every parameter here is read-only
+
 
 CLOCK_TOPIC = '/clock'
 _SLEEP_SLICE = 0.05  # [s] longest sleep between two looks at the stop flag
@@ -93,17 +93,6 @@ class PlayStats:
         """Messages published on all bag topics."""
         return sum(self.published.values())
 
-
-def _descriptor(description: str, kind: int, *, float_range: Optional[tuple] = None,
-                int_range: Optional[tuple] = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, type=kind, read_only=True)
-    if float_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
-    if int_range is not None:
-        descriptor.integer_range = [IntegerRange(
-            from_value=int(int_range[0]), to_value=int(int_range[1]), step=0)]
-    return descriptor
 
 
 def _qos_profile(reliable: bool, transient_local: bool, depth: int) -> QoSProfile:
@@ -323,18 +312,6 @@ class PlayerNode(Node):
         return stats
 
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        self.requested = True
-
-    def is_set(self) -> bool:
-        return self.requested
-
 
 def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = None, *,
              context: Optional[Context] = None, stop: Optional[StopSignal] = None,
@@ -390,7 +367,7 @@ def run_player(*, args: Optional[Sequence[str]] = None, **node_kwargs: Any) -> P
     context = Context()
     rclpy.init(args=list(args) if args is not None else None, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
-    stop = _StopFlag()
+    stop = StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         node = PlayerNode(context=context, **node_kwargs)

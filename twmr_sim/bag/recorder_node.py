@@ -27,6 +27,7 @@ before the last ``chunk_size`` bytes, is in the bag.
 """
 from __future__ import annotations
 
+from functools import partial
 import datetime
 from pathlib import Path
 import signal
@@ -34,12 +35,7 @@ import sys
 import time
 from typing import Any, Callable, Iterable, Optional, Sequence
 
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-)
+from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
@@ -67,8 +63,12 @@ from twmr_sim.bag import one_line
 from twmr_sim.bag.reader import message_type, MissingMessageTypeError
 from twmr_sim.bag.recorder import BagWriter, request_qos, WriterOptions
 from twmr_sim.errors import ParameterError, TwmrError
+from twmr_sim.ros_common import descriptor, StopFlag
 
 __all__ = ['DEFAULT_TOPICS', 'RecorderNode', 'main', 'run_recorder']
+
+_descriptor = partial(descriptor, read_only=True)  # every parameter here is read-only
+
 
 #: Topics recorded by default, resolved against the recorder's namespace.
 DEFAULT_TOPICS = (
@@ -116,17 +116,6 @@ def _type_hash(info: TopicEndpointInfo) -> str:
     text = str(getattr(info, 'topic_type_hash', ''))
     return text if text.startswith('RIHS') else ''
 
-
-def _descriptor(description: str, kind: int, *, float_range: Optional[tuple] = None,
-                int_range: Optional[tuple] = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, type=kind, read_only=True)
-    if float_range is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
-    if int_range is not None:
-        descriptor.integer_range = [IntegerRange(
-            from_value=int(int_range[0]), to_value=int(int_range[1]), step=0)]
-    return descriptor
 
 
 class _Recorded:
@@ -406,15 +395,6 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
-class _StopFlag:
-    """Set by SIGINT/SIGTERM; nothing is raised inside the running code."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: Any) -> None:
-        self.requested = True
-
 
 def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[float] = None,
                  on_start: Optional[Callable[[RecorderNode], None]] = None,
@@ -438,7 +418,7 @@ def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[flo
     context = Context()
     rclpy.init(args=list(args) if args is not None else None, context=context,
                signal_handler_options=SignalHandlerOptions.NO)
-    stop = _StopFlag()
+    stop = StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node: Optional[RecorderNode] = None
     executor: Optional[SingleThreadedExecutor] = None
