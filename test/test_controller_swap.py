@@ -171,7 +171,7 @@ def test_jittered_late_odometry_on_wall_time_is_answered_once_each(graph_factory
     assert controller.get_parameter('use_sim_time').value is False
     assert controller.get_parameter('reference_sync').value == 'auto'
 
-    # the first answer uses only the latched reference (stamped alike: see the xfail below)
+    # the first answer uses only the latched reference, stamped alike
     first_ns = origin_ns
     graph.step(first_ns, robot_near(reference_at(first_ns, origin_ns)))
 
@@ -266,11 +266,6 @@ def test_reset_service_clears_the_integral(graph_factory):
     assert again['s1'] != again['e_v1']  # and integrates again from there
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'BUG twmr_control/controller_node.py _on_reference(): odometry that arrived before any '
-    'reference waits for a reference stamped at or after it even under extrapolate sync, so '
-    'it is only answered after reference_timeout_s (and logged as "no reference with the '
-    'odometry stamp")'))
 def test_odometry_before_the_first_reference_is_answered_when_it_arrives(graph_factory):
     """Extrapolate sync: the first reference, older than the waiting odometry, is enough."""
     graph = graph_factory(controller_kwargs=dict(parameter_overrides=[

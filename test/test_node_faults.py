@@ -341,11 +341,7 @@ def test_a_valid_live_gain_change_acts_from_the_next_step(rig):
 
 @pytest.mark.parametrize('when', [
     'at-start',
-    pytest.param('live', marks=pytest.mark.xfail(strict=True, reason=(
-        'BUG twmr_control/controller_node.py ControllerNode._apply(): reference_sync auto '
-        'reads use_sim_time with get_parameter(), i.e. the value before the change being '
-        'applied, so a live use_sim_time := true keeps extrapolating (until some later '
-        'parameter change)'))),
+    'live',
 ])
 def test_sim_time_makes_auto_sync_wait_for_the_matching_reference(rig, when):
     """``reference_sync: auto`` is ``exact`` under sim time: odometry without a reference of

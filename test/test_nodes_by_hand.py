@@ -109,13 +109,11 @@ def children(specs: Sequence[Sequence], folder: Path) -> Iterator[List[Child]]:
             child.stop()
 
 
-def assert_no_traceback(child: Child) -> None:
-    assert 'Traceback' not in child.stderr, f'{child.name} stderr:\n{child.stderr}'
-
-
 # --- lockstep: three processes --------------------------------------------------------------
 
+
 def test_three_processes_track_the_path_in_lockstep(ros_context, tmp_path):
+    """The tracking error is checked first; the exits on SIGINT after it."""
     from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
@@ -153,11 +151,8 @@ def test_three_processes_track_the_path_in_lockstep(ros_context, tmp_path):
                     f'{RUN_TIMEOUT_S:g} s')
             for child in nodes:
                 child.process.send_signal(signal.SIGINT)
-            codes = {child.name: child.wait_for_exit(STOP_TIMEOUT_S) for child in nodes}
-            assert codes == {name: 0 for name in NODES}, \
-                {child.name: child.stderr[-2000:] for child in nodes}
-            for child in nodes:
-                assert_no_traceback(child)
+            exits = {child.name: (child.wait_for_exit(STOP_TIMEOUT_S), child.stderr)
+                     for child in nodes}
     finally:
         executor.shutdown()
         observer.destroy_node()
@@ -176,6 +171,12 @@ def test_three_processes_track_the_path_in_lockstep(ros_context, tmp_path):
     worst = max(errors, key=errors.get)
     assert errors[worst] < 0.01, \
         f'tracking error {errors[worst] * 1e3:.2f} mm at t = {worst * 1e-9:.2f} s'
+
+    # then: SIGINT ended every process cleanly
+    assert {name: code for name, (code, _) in exits.items()} == {name: 0 for name in NODES}, \
+        {name: stderr[-2000:] for name, (_, stderr) in exits.items()}
+    for name, (_, stderr) in exits.items():
+        assert 'Traceback' not in stderr, f'{name} stderr:\n{stderr}'
 
 
 # --- a bad parameter at start ---------------------------------------------------------------
@@ -229,9 +230,6 @@ def test_typo_in_a_parameter_file_exits_with_one_line(tmp_path):
                             PAPER + ['--params-file', str(typo)], 'gains.Cl', tmp_path)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'BUG twmr_sim/ros_common.py run_node(): rclpy.init() is outside the try, so an RCLError '
-    'for an unreadable --params-file or an unparsable -p rule ends in a traceback'))
 @pytest.mark.parametrize('args, parameter', [
     pytest.param(['--params-file', 'config/no_such_file.yaml'], 'no_such_file.yaml',
                  id='missing-params-file'),

@@ -5,13 +5,18 @@
 Plant, path and controller nodes exchange real DDS messages on one executor, lockstep on sim
 time; the offline runner calls the same step functions without ROS. Every column of the
 time series agrees to 1e-9 and so do the metrics (except wall time and real-time factor).
-The full paper run (245.66 s of sim time) takes one to two minutes here.
+The full paper run (245.66 s of sim time) takes one to three minutes here.
 """
 from __future__ import annotations
 
 import json
 import math
-from typing import Any
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+from typing import Any, List
 
 import numpy as np
 import pytest
@@ -21,6 +26,7 @@ from twmr_sim.graph import run_graph
 from twmr_sim.runner import RunResult, run_offline, TIMESERIES_COLUMNS
 from twmr_sim.scenario import Scenario
 
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE = 1e-9
 WALL_CLOCK_METRICS = {'wall_s', 'real_time_factor'}
 
@@ -65,17 +71,62 @@ def test_full_paper_run_through_ros_equals_offline():
     assert_same_run(run_graph(scenario, 'single'), run_offline(scenario), scenario.steps)
 
 
-@pytest.mark.parametrize('executor', ['single', 'events'])
-def test_five_seconds_with_sat_switching_equal_offline(executor):
+
+# The EventsExecutor run goes in a child process: when it stalls, it cannot be interrupted
+# in-process, and the test must end.
+EVENTS_RUN = """
+import sys
+import numpy as np
+from twmr_sim.graph import run_graph
+from twmr_sim.scenario import Scenario
+scenario = Scenario.load(overrides=sys.argv[2:], duration_s=float(sys.argv[1]))
+np.save('events_timeseries.npy', run_graph(scenario, 'events').timeseries)
+"""
+EVENTS_TIMEOUT_S = 120.0
+
+
+def run_graph_on_events_executor(scenario_overrides: List[str], duration_s: float,
+                                 folder: Path) -> RunResult:
+    """``run_graph(scenario, 'events')`` in a child process, bounded by EVENTS_TIMEOUT_S."""
+    env = os.environ.copy()  # ROS_DOMAIN_ID and localhost discovery from conftest
+    env['ROS_LOG_DIR'] = str(folder / 'log')
+    env['PYTHONPATH'] = os.pathsep.join([str(PROJECT_ROOT)] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    process = subprocess.Popen(
+        [sys.executable, '-c', EVENTS_RUN, str(duration_s), *scenario_overrides],
+        cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        try:
+            output, _ = process.communicate(timeout=EVENTS_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            pytest.fail(
+                f'run_graph(..., "events") of {duration_s:g} s still running after '
+                f'{EVENTS_TIMEOUT_S:g} s')
+        assert process.returncode == 0, output
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            try:
+                process.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=10.0)
+    return RunResult(np.load(folder / 'events_timeseries.npy'), wall_s=1.0)
+
+
+def test_five_seconds_with_sat_switching_equal_offline():
     scenario = Scenario.load(overrides=['controller_node.switching=sat'], duration_s=5.0)
     assert scenario.controller.switching == 'sat'
-    assert_same_run(run_graph(scenario, executor), run_offline(scenario), scenario.steps)
+    assert_same_run(run_graph(scenario, 'single'), run_offline(scenario), scenario.steps)
 
 
-def test_five_seconds_on_the_events_executor_equal_offline():
-    """The paper's sign() law on the experimental EventsExecutor (``--executor events``)."""
-    scenario = Scenario.load(duration_s=5.0)
-    assert_same_run(run_graph(scenario, 'events'), run_offline(scenario), scenario.steps)
+@pytest.mark.parametrize('switching', ['sign', 'sat'])
+def test_five_seconds_on_the_events_executor_equal_offline(switching, tmp_path):
+    """``--executor events``: the experimental EventsExecutor, the paper's sign() and sat."""
+    overrides = [f'controller_node.switching={switching}']
+    scenario = Scenario.load(overrides=overrides, duration_s=5.0)
+    assert_same_run(run_graph_on_events_executor(overrides, 5.0, tmp_path),
+                    run_offline(scenario), scenario.steps)
 
 
 def test_cli_run_through_ros_writes_what_offline_writes(tmp_path):

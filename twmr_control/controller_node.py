@@ -135,8 +135,9 @@ class ControllerNode(TwmrNode):
         self.config = config
         self._odom_timeout_s = node_only['odom_timeout_s']
         sync = node_only['reference_sync']
-        if sync == 'auto':
-            sync = 'exact' if self.get_parameter('use_sim_time').value else 'extrapolate'
+        if sync == 'auto':  # a live use_sim_time change is in ``flat`` before it is set
+            sim_time = flat.get('use_sim_time', self.get_parameter('use_sim_time').value)
+            sync = 'exact' if sim_time else 'extrapolate'
         self._exact = sync == 'exact'
         self._reference_timeout_s = node_only['reference_timeout_s']
 
@@ -163,7 +164,7 @@ class ControllerNode(TwmrNode):
             self._warn('reference', 'dropped a non-finite reference')
             return
         self._references.add(t_ns, reference)
-        if self._pending is not None and (t_ns >= self._pending[0][0]):
+        if self._pending is not None and (not self._exact or t_ns >= self._pending[0][0]):
             odometry, _ = self._pending
             self._pending = None
             self._compute(odometry)

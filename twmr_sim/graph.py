@@ -11,6 +11,7 @@ and metrics as the offline runner.
 from __future__ import annotations
 
 from contextlib import ExitStack
+import functools
 import math
 import os
 from pathlib import Path
@@ -94,6 +95,7 @@ class InProcessGraph:
         self.controller = ControllerNode(parameter_overrides=_overrides(
             scenario, 'controller_node', sim), **common)
         self.nodes: List[Node] = [self.plant, self.path, self.controller]
+        self.kind = executor
         if executor == 'events':
             from rclpy.experimental import EventsExecutor
             self.executor: Any = EventsExecutor(context=context)
@@ -156,6 +158,8 @@ class InProcessGraph:
         last_t = -1.0
         monitor = self.monitor
         spin_once = self.executor.spin_once
+        if self.kind == 'events':  # it can miss a wake-up for a message already queued
+            spin_once = functools.partial(spin_once, timeout_sec=1.0)
         plant = self.plant
         while not plant.done:
             # No timeout: rclpy builds a timer per timed wait. The plant's 1 s steady timer

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import signal
 import sys
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
@@ -16,6 +17,7 @@ import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -23,6 +25,8 @@ from rclpy.parameter import Parameter
 from twmr_sim.errors import TwmrError
 from twmr_sim.parameters import Flat, node_parameters, read_parameter_file, paper_config_path
 from twmr_sim.plant import NS_PER_S
+
+RCLError = rclpy_implementation.RCLError
 
 # ---------------------------------------------------------------- nodes
 
@@ -221,8 +225,22 @@ class StopFlag:
 
 
 def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
-    """init → build node → spin → clean shutdown; exit 0 on SIGINT, 1 on bad parameters."""
-    rclpy.init(args=sys.argv if args is None else args)
+    """init → build node → spin → clean shutdown; exit 0 on SIGINT/SIGTERM, 1 on bad
+    arguments or parameters (one line on stderr, no traceback).
+
+    SIGINT and SIGTERM only set a flag (rclpy's own handler, chained after it, wakes the
+    executor and shuts the context down), so no KeyboardInterrupt lands in the middle of a
+    callback; a publish that fails because the context went down during shutdown is not
+    an error.
+    """
+    stop = StopFlag()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, stop)
+    try:
+        rclpy.init(args=sys.argv if args is None else args)
+    except RCLError as exc:  # e.g. a missing --params-file or a malformed -p rule
+        print(f'error: {str(exc).splitlines()[0]}', file=sys.stderr)
+        return 1
     node: Optional[Node] = None
     try:
         try:
@@ -233,11 +251,15 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         try:
-            executor.spin()
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once()
         finally:
             executor.shutdown()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok() and not stop.is_set():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
