@@ -73,9 +73,15 @@ def netns_unavailable(tag: str) -> Optional[str]:
         ip('netns', 'add', probe)
     except NetnsError as exc:
         return str(exc)
-    finally:
-        ip('netns', 'del', probe, check=False)
+    _delete_namespace(probe)
     return None
+
+
+def _delete_namespace(name: str) -> None:
+    try:
+        ip('netns', 'del', name, check=False)
+    except NetnsError:
+        pass  # ``ip`` itself failed: nothing more to do here
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,12 @@ class Side:
     namespace: str
     veth: str
     address: str
+
+    def sockets(self) -> str:
+        """``ss -uanp`` inside the namespace: the UDP sockets and who holds them."""
+        done = subprocess.run(['ip', 'netns', 'exec', self.namespace, 'ss', '-uanp'],
+                              capture_output=True, text=True, timeout=IP_TIMEOUT_S)
+        return done.stdout + done.stderr
 
     def counters(self) -> Tuple[int, int]:
         """(rx_bytes, tx_bytes) of this side's veth."""
@@ -151,7 +163,7 @@ class VethPair:
     def remove(self) -> None:
         """Delete both namespaces (which deletes the veth pair); never raises."""
         for side in (self.plant, self.controller):
-            ip('netns', 'del', side.namespace, check=False)
+            _delete_namespace(side.namespace)
 
     def leftovers(self) -> List[str]:
         """Namespaces of this pair that still exist (empty after ``remove``)."""
@@ -169,7 +181,7 @@ def remove_stale(tag: str) -> List[str]:
     for name in namespaces():
         match = pattern.fullmatch(name)
         if match and not Path(f'/proc/{match.group(1)}').exists():
-            ip('netns', 'del', name, check=False)
+            _delete_namespace(name)
             removed.append(name)
     return removed
 

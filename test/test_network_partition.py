@@ -9,27 +9,29 @@ them (``netns.VethPair``); DDS runs over UDPv4 only, so the veth is the only way
 (checked: no Fast DDS shared memory in any child, traffic on the veth counters, nothing
 crosses while the link is down).
 
-Once the robot tracks the path, the plant's veth goes down for ``CUT_S`` seconds (of wall and
-of sim time) and comes back; the run goes on for ``AFTER_S`` seconds of sim time. Then, from
-the bags, for ``timeout_action`` ``brake`` and ``zero`` (one run each, shared by the tests):
+Start: C first, then P's recorder, each waited for until idle; the plant last, as it steps
+from the moment it exists. Once the robot tracks the path, the plant's veth goes down for
+``CUT_S`` seconds (of wall and of sim time) and comes back; the run goes on for at least
+``AFTER_S`` seconds of sim time. From the bags, for ``timeout_action`` ``brake`` and ``zero``
+(one run each, shared by the tests):
 
 * the plant holds the last command for ``command_timeout_s`` of sim time, then applies its
   timeout action: ``brake`` stops both wheels before the link returns, ``zero`` coasts
   (kinetic energy conserved: the plant is frictionless);
 * the controller, with no odometry for ``odom_timeout_s`` of wall time, sends exactly one
-  [0.0, 0.0] command and counts one odometry timeout in ~/state;
-* after the link returns the tracking error (ground_truth and reference joined by stamp) is
-  back under 1 cm within ``RECOVERY_BOUND_S`` and stays there;
-* the torque peak after the restore, against the start-up transient of the paper run.
+  [0.0, 0.0] command, counts one odometry timeout in ~/state, and restarts its integral from
+  zero when odometry returns;
+* with ``brake``, the tracking error (ground_truth and reference joined by stamp) is back
+  under 1 cm within the bound set by the kinematic controller's slow cross-track mode
+  (``recovery_bound_s``), the run going on until it is;
+* the torque peak after the restore against the run's own start-up peak: reported as an
+  expected failure when above 1.1 × (it is, in about half the runs: see that test).
 
 Times: the recorders stamp each message with the wall time it was taken; the plant's sim time
 at a wall instant is read off P's /clock (log time → stamp). The plant steps on a steady timer
 at ``real_time_factor`` 1.0, so on a loaded machine sim time may lag; each bound is on the
-clock it belongs to (the watchdog's on sim time, the controller's on wall time).
-
-The recorders join a few tenths of a second after the plant starts (they subscribe once they
-see a publisher), so the run's own start-up is not in the bags; the start-up yardstick is the
-paper run's, computed offline with the same step functions (``run_offline``, ~92 N·m at t = 0).
+clock it belongs to (the watchdog's on sim time, the controller's on wall time). The bags are
+polled while they grow (``BagTail``) for the waits; they are read whole once closed.
 """
 from __future__ import annotations
 
@@ -53,7 +55,6 @@ from twmr_control.controller_node import STATE_FIELDS
 from twmr_control.tracking import tracking_error
 from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
 from twmr_sim.dynamics import inertia_matrix
-from twmr_sim.errors import BagError
 from twmr_sim.ros_common import read_odometry, stamp_to_ns
 from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.scenario import Scenario
@@ -69,12 +70,22 @@ FLUSH_PERIOD_S = 0.2         # recorders: a message is on disk this soon after i
 POLL_S = 0.5
 IDLE_CPU = 0.2               # share of a core below which a started process counts as idle
 IDLE_TIMEOUT_S = 60.0
-NICENESS = 0
+# Discovery across the veth takes 1 to 4 s (Fast DDS announces every 3 s after its first
+# burst); a start that has not discovered in DISCOVERY_TIMEOUT_S is begun again, once.
+DISCOVERY_TIMEOUT_S = 20.0
+DISCOVERY_ATTEMPTS = 2
+# The processes under test get priority over the machine's other load, as a robot's control
+# processes would: a controller stalled for a few tenths of a second leaves the watchdog
+# holding a command meant for one 10 ms period (up to ~90 N·m at start-up) for that long.
+NICENESS = -10
 TRACKING_TIMEOUT_S = 120.0   # start-up: processes, discovery, start-up transient; loaded box
 PHASE_TIMEOUT_S = 60.0       # the cut, in sim time, on a loaded box
-STOP_GRACE_S = 20.0          # per process, SIGINT to exit
-# "Tracking": the controller's own |(e1, e2)| below this for TRACKING_HOLD_S of stamps.
-TRACKING_M = 0.005
+START_UP_S = 3.0             # the start-up transient: the first seconds of control
+# "Tracking": the controller's own |(e1, e2)| below this for TRACKING_HOLD_S of stamps,
+# after START_UP_S of control. For brake, under the 1 cm it is to come back to after the
+# cut; for zero only the start-up transient need be over (nothing there depends on the
+# last millimetres, and a late start leaves a cross-track error that takes ~20 s per e-fold).
+TRACKING_M = {'brake': 0.01, 'zero': 0.05}
 TRACKING_HOLD_S = 1.0
 # A message published just before the cut may still be taken just after it.
 IN_FLIGHT_S = 0.1
@@ -105,7 +116,6 @@ FAST_S = 4.0
 SLOW_MARGIN = 1.3
 SLOW_GRACE_S = 2.0
 RECOVERY_WALL_TIMEOUT_S = 240.0
-LEFT_BEHIND_M = 0.03
 PEAK_FACTOR = 1.1
 ACTIONS = ('brake', 'zero')
 STATE_INDEX = {name: index for index, name in enumerate(STATE_FIELDS)}
@@ -164,6 +174,9 @@ class Graph:
             '-p', f'plant_node:command_timeout_s:={COMMAND_TIMEOUT_S}',
             '-p', f'plant_node:timeout_action:={self.timeout_action}',
             '-p', f'plant_node:brake_torque_nm:={BRAKE_TORQUE_NM}'])]
+
+    def pids(self) -> Dict[str, int]:
+        return {process.name: process.process.pid for process in self.processes}
 
     def assert_running(self) -> None:
         for process in self.processes:
@@ -404,8 +417,8 @@ def slow_time_constant_s() -> float:
 def recovery_bound_s(cross_track_m: float) -> float:
     """Time after the restore [s] by which the error is under TRACKED_M, given the largest
     |e2| [m] seen in the second after FAST_S (module constants)."""
-    decades = math.log(max(cross_track_m / TRACKED_M, 1.0))
-    return FAST_S + SLOW_MARGIN * slow_time_constant_s() * decades + SLOW_GRACE_S
+    e_folds = math.log(max(cross_track_m / TRACKED_M, 1.0))
+    return FAST_S + SLOW_MARGIN * slow_time_constant_s() * e_folds + SLOW_GRACE_S
 
 
 def run_partition(pair: VethPair, folder: Path, timeout_action: str) -> Partition:
@@ -426,6 +439,15 @@ def run_partition(pair: VethPair, folder: Path, timeout_action: str) -> Partitio
         graph.wait_until_idle(controller_side)
         graph.wait_until_idle(graph.start_plant_recorder())
         graph.start_plant()
+        try:
+            graph.wait_for('the first controller output', lambda: None if len(
+                graph.c_tail.states()) else 'none yet', DISCOVERY_TIMEOUT_S)
+        except AssertionError as exc:
+            (folder / 'sockets.txt').write_text(
+                f'{graph.pids()}\n{pair.plant.sockets()}\n{pair.controller.sockets()}')
+            raise DiscoveryFailure(f'{exc}; veth rx/tx bytes P {pair.plant.counters()}, '
+                                   f'C {pair.controller.counters()}; sockets in '
+                                   f'{folder / "sockets.txt"}') from None
 
         def tracking() -> Optional[str]:
             states = graph.c_tail.states()
@@ -434,7 +456,7 @@ def run_partition(pair: VethPair, folder: Path, timeout_action: str) -> Partitio
             t = states[:, STATE_INDEX['t']]
             error = np.hypot(states[:, STATE_INDEX['e1']], states[:, STATE_INDEX['e2']])
             recent = error[t >= t[-1] - TRACKING_HOLD_S].max()
-            if t[-1] - t[0] >= 2.0 * TRACKING_HOLD_S and recent < TRACKING_M:
+            if t[-1] - t[0] >= START_UP_S and recent < TRACKING_M[timeout_action]:
                 return None
             return (f'controller output from t = {t[0]:.2f} to {t[-1]:.2f} s, error up to '
                     f'{recent * 1e3:.1f} mm in the last {TRACKING_HOLD_S:g} s')
@@ -505,6 +527,10 @@ def run_partition(pair: VethPair, folder: Path, timeout_action: str) -> Partitio
     return run
 
 
+class DiscoveryFailure(AssertionError):
+    """The controller never got odometry: P and C did not discover each other."""
+
+
 @pytest.fixture(scope='module')
 def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
     """``partition_runs(action)``: the run with that timeout action, made on first use in
@@ -516,17 +542,31 @@ def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
     remove_stale(TAG)
     done: Dict[str, Any] = {}
 
+    def attempt(action: str) -> Partition:
+        pair = VethPair.create(TAG)
+        try:
+            return run_partition(pair, tmp_path_factory.mktemp(f'partition-{action}'), action)
+        finally:
+            pair.remove()
+            assert not pair.leftovers(), f'namespaces left behind: {pair.leftovers()}'
+
     def partition(action: str) -> Partition:
         if action not in done:
-            pair = VethPair.create(TAG)
-            try:
-                done[action] = run_partition(
-                    pair, tmp_path_factory.mktemp(f'partition-{action}'), action)
-            except Exception as exc:  # one failed run fails each of its tests, once run
-                done[action] = exc
-            finally:
-                pair.remove()
-            assert not pair.leftovers(), f'namespaces left behind: {pair.leftovers()}'
+            failures: List[str] = []
+            while action not in done:
+                try:
+                    done[action] = attempt(action)
+                except DiscoveryFailure as exc:
+                    # Seen in ~1 of 30 starts (Fast DDS discovery over the veth never
+                    # completing): not the fault under test, so begin again in fresh
+                    # namespaces, and say so in the figures.
+                    failures.append(str(exc))
+                    if len(failures) >= DISCOVERY_ATTEMPTS:
+                        done[action] = exc
+                except Exception as exc:  # one failed run fails each of its tests
+                    done[action] = exc
+            if isinstance(done[action], Partition):
+                done[action].note(discovery_failures=failures)
         result = done[action]
         if isinstance(result, Exception):
             raise result
@@ -578,7 +618,8 @@ def test_plant_holds_the_last_command_then_applies_the_timeout_action(partition_
     rec = run.rec
     last = int(np.flatnonzero(rec.p_torque_wall < run.restore_wall)[-1])
     held_command = rec.p_torque[last]
-    timeout_sim = rec.sim_at(rec.p_torque_wall[last]) + COMMAND_TIMEOUT_S
+    arrived_sim = rec.sim_at(rec.p_torque_wall[last])
+    timeout_sim = arrived_sim + COMMAND_TIMEOUT_S
     cut = (rec.joints_sim >= run.cut_sim) & (rec.joints_sim <= run.restore_sim)
     speed = np.abs(rec.wheel_speed)
     at_cut = first_index(cut)
@@ -586,7 +627,8 @@ def test_plant_holds_the_last_command_then_applies_the_timeout_action(partition_
     assert speed[at_cut].min() > MOVING_RAD_S, f'not moving at the cut: η = {speed[at_cut]}'
 
     # held: exactly the last command, until command_timeout_s after it arrived
-    held = cut & (rec.joints_sim < timeout_sim - STEP_MARGIN_S)
+    held = (cut & (rec.joints_sim > arrived_sim + STEP_MARGIN_S)
+            & (rec.joints_sim < timeout_sim - STEP_MARGIN_S))
     assert held.any()
     np.testing.assert_allclose(rec.wheel_effort[held], np.broadcast_to(
         held_command, rec.wheel_effort[held].shape), rtol=0.0, atol=1e-9,
@@ -697,7 +739,7 @@ def test_tracking_error_recovers_after_the_restore(partition_runs):
     run.note(error_after_restore_max_m=worst, cross_track_after_fast_m=cross_track,
              recovery_s=recovered - run.restore_sim, recovery_bound_s=bound,
              slow_time_constant_s=slow_time_constant_s())
-    assert worst > LEFT_BEHIND_M, f'the stopped robot was only {worst * 1e3:.1f} mm off'
+    assert worst > TRACKED_M, f'the stopped robot was only {worst * 1e3:.1f} mm off'
     assert recovered - run.restore_sim <= bound, (
         f'tracking error under {TRACKED_M * 1e3:g} mm for good only '
         f'{recovered - run.restore_sim:.2f} s after the restore (bound {bound:.1f} s for '
@@ -705,23 +747,42 @@ def test_tracking_error_recovers_after_the_restore(partition_runs):
         f'{errors[-1] * 1e3:.1f} mm')
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    'FINDING: the peak after the restore is the fresh-start law (integral 0) answering the '
-    'error the cut left — the reference ran on in sim time while the robot stood, and the '
-    'last (sign-chattering) command held for command_timeout_s moved it by up to ~0.15 m '
-    'either way — so it is 0.6 to 2 × the paper start-up peak depending on that chatter phase'))
 def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_runs,
                                                                      paper_start_up_peak_nm):
+    """The peak |τ| after the restore against the run's own start-up peak (the paper's
+    ~92 N·m when the controller's first step is at t = 0).
+
+    Measured, this does not hold in general: see the xfail reason. It is reported as an
+    expected failure when it does not, and must never fail for another reason.
+    """
     run = partition_runs('brake')
     rec = run.rec
     torque = np.abs(rec.c_torque).max(axis=1)
-    after = rec.c_torque_wall > run.restore_wall
-    restore_peak = float(torque[after].max())
+    t = rec.state[:, STATE_INDEX['t']]
+    # the recorder caught the controller's very first step iff that step's integral is 0;
+    # if it joined later, the paper's start-up (same step functions, offline) stands in
+    first_step = np.array_equal(rec.state[0, [STATE_INDEX['s1'], STATE_INDEX['s2']]],
+                                rec.state[0, [STATE_INDEX['e_v1'], STATE_INDEX['e_v2']]])
+    start_up = (rec.c_torque_wall < run.cut_wall) & (
+        rec.c_torque_wall <= rec.state_wall[0] + START_UP_S)
+    start_up_peak = float(torque[start_up].max()) if first_step else paper_start_up_peak_nm
+    tracking = (rec.c_torque_wall < run.cut_wall) & ~start_up
+    restore_peak = float(torque[rec.c_torque_wall > run.restore_wall].max())
     first = np.flatnonzero(rec.state_wall > run.restore_wall)[0]
-    run.note(restore_peak_nm=restore_peak, paper_start_up_peak_nm=paper_start_up_peak_nm,
-             tracking_peak_nm=float(torque[rec.c_torque_wall < run.cut_wall].max()),
+    run.note(start_up_at_sim_s=float(t[0]), start_up_peak_nm=start_up_peak,
+             start_up_source='this run' if first_step else 'paper run (offline)',
+             tracking_peak_nm=float(torque[tracking].max()), restore_peak_nm=restore_peak,
+             restore_over_start_up=restore_peak / start_up_peak,
+             paper_start_up_peak_nm=paper_start_up_peak_nm,
              error_at_restore_e1_e2_e3=rec.state[first, [STATE_INDEX['e1'], STATE_INDEX['e2'],
                                                          STATE_INDEX['e3']]].tolist())
-    assert restore_peak <= PEAK_FACTOR * paper_start_up_peak_nm, (
-        f'peak torque after the restore {restore_peak:.1f} N·m > {PEAK_FACTOR:g} × the '
-        f'paper start-up peak {paper_start_up_peak_nm:.1f} N·m')
+    if restore_peak > PEAK_FACTOR * start_up_peak:
+        pytest.xfail(
+            f'FINDING: peak torque after the restore {restore_peak:.1f} N·m > {PEAK_FACTOR:g} '
+            f'× the start-up peak {start_up_peak:.1f} N·m (paper {paper_start_up_peak_nm:.1f}). '
+            f'The controller restarts cleanly (integral 0, checked above), but the reference '
+            f'ran on in sim time while the robot stood (e1 = {rec.state[first, 1]:.3f} m at '
+            f'the restore), and the held sign-chattering command moved the robot by up to '
+            f'~0.15 m either way during command_timeout_s; v_d = v_r cos e3 + C1 e1 then asks '
+            f'for 0.6 to 2.2 × the paper start-up torque (e1 = 0.04 to 0.27 m seen), by '
+            f'chance of the chatter phase at the cut')

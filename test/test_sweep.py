@@ -23,8 +23,9 @@ from twmr_sim.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.metrics import compute_metrics
 from twmr_sim.runner import run_offline
 from twmr_sim.scenario import Scenario
-from twmr_sim.sweep import (load_spec, override_strings, parse_spec, ProgressBar, quantiles,
-                            read_variants_csv, run_sweep, variant_table, write_sweep)
+from twmr_sim.sweep import (bench_sweep, load_spec, override_strings, parse_spec, ProgressBar,
+                            quantiles, read_variants_csv, run_sweep, variant_table,
+                            write_sweep)
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SWEEPS = PROJECT_ROOT / 'config' / 'sweeps'
@@ -57,12 +58,29 @@ def assert_metrics_close(expected, actual, rtol=1e-12):
             assert actual[key] == pytest.approx(value, rel=rtol, abs=0.0), key
 
 
+def disturbance(**fields):
+    """``--set`` strings for ``plant_node.disturbance``."""
+    return [f'plant_node.disturbance.{name}={value}' for name, value in fields.items()]
+
+
 def spec_document(**changes):
     document = {'variants': 8, 'seed': 3, 'duration_s': SHORT, 'parameters': {
         'plant_node.robot.m_c': {'uniform': [30.0, 36.0]},
         'controller_node.gains.C1': {'uniform': [8.0, 12.0]}}}
     document.update(changes)
     return document
+
+
+@pytest.fixture(params=['compiled', 'numpy'])
+def plant_path(request, monkeypatch):
+    """The batch engine's plant: numba's compiled kernel (skipped where numba is not
+    installed), or the numpy fallback of ``integrate_hold``."""
+    from twmr_sim import kernels
+    if request.param == 'numpy':
+        monkeypatch.setattr(kernels, 'batch_hold', lambda: None)
+    elif kernels.batch_hold() is None:
+        pytest.skip('numba is not installed (or disabled): no compiled batch plant')
+    return request.param
 
 
 @pytest.fixture(scope='module')
@@ -112,11 +130,16 @@ def test_sweep_variants_equal_single_offline_runs(robustness_sweep):
         assert_metrics_close(single.metrics(), outcome.metrics)
 
 
-def test_batch_of_mixed_structures_equals_single_runs():
-    """Variants that cannot share a batch (law, switching, torque limit) are grouped."""
+def test_batch_of_mixed_structures_equals_single_runs(plant_path):
+    """Variants that cannot share a batch (law, switching, torque limit, disturbance kind)
+    are grouped; with either plant, each equals its single run."""
     overrides = [[], ['controller_node.switching=tanh'],
                  ['controller_node.torque_limit_nm=60.0', 'plant_node.torque_limit_nm=60.0'],
                  ['controller_node.law=computed_torque', 'plant_node.wheel_friction=0.05'],
+                 disturbance(kind='constant', offset='[0.2, -0.1]'),
+                 disturbance(kind='sinusoid', offset='[0.1, 0.0]', amplitude='[0.4, 0.3]',
+                             frequency_hz=0.7, phase_rad=1.0),
+                 disturbance(kind='step', step='[0.3, -0.2]', step_time_s=6.005),
                  ['plant_node.odom_noise.position_m=0.001']]   # odometry faults: run alone
     scenarios = [Scenario.load(overrides=o, duration_s=SHORT) for o in overrides]
     for scenario, outcome in zip(scenarios, run_batch(scenarios)):
@@ -127,7 +150,7 @@ def test_batch_of_mixed_structures_equals_single_runs():
                              rtol=1e-8 if tanh else 1e-12)
 
 
-def test_chunk_size_does_not_change_results():
+def test_chunk_size_does_not_change_results(plant_path):
     values = [8.0, 10.0, 12.0, 14.0]
     scenarios = [Scenario.load(overrides=[f'controller_node.gains.C1={c1}',
                                           f'plant_node.initial_pose.phi_deg={3 * c1}'],
@@ -139,7 +162,7 @@ def test_chunk_size_does_not_change_results():
 
 # --- failures ----------------------------------------------------------------------------
 
-def test_unstable_variant_genuinely_diverges():
+def test_unstable_variant_genuinely_diverges(plant_path):
     scenario = Scenario.load(overrides=[f'controller_node.gains.Q={UNSTABLE_Q}'],
                              duration_s=SHORT)
     with pytest.raises((ValueError, OverflowError)):  # math.cos(inf) in the single run
@@ -203,6 +226,14 @@ def test_dask_and_process_pool_give_the_single_process_table(robustness_sweep):
     in_pool = run_sweep(spec, engine='local', workers=2, chunk=5)
     assert in_pool.workers == 2
     assert variant_table(in_pool) == (header, rows)
+
+
+def test_bench_sweep_reports_throughput():
+    row = bench_sweep(3, 1.0, workers=1)
+    assert (row['variants'], row['ok'], row['workers'], row['duration_s']) == (3, 3, 1, 1.0)
+    assert row['variants_per_s'] > 0.0 and row['cpu_s'] > 0.0
+    assert row['cpu_s_per_variant'] == pytest.approx(row['cpu_s'] / 3)
+    assert row['plant_kernel'] in ('numba', 'numpy')
 
 
 def test_dask_missing_is_a_clear_error(monkeypatch):

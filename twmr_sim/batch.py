@@ -5,11 +5,14 @@
 Each variant is an ordinary, validated single-run ``Scenario``. Variants that share the
 structure of a run (timing, reference path, control law and switching, torque limits,
 disturbance kind: see ``batch_key``) are stacked along a leading batch dimension and
-advanced through the very functions a single run uses: ``twmr_sim.plant.integrate_hold``
-and ``twmr_control.controller.control_step`` with ``xp=NUMPY``, the reference sampled
-once per control step as scalars and broadcast. Every operation acts element by element,
-so a variant's trajectory is the same to the last bit whether it runs alone through
-``run_offline``, in a batch of one, or in a batch of ten thousand.
+advanced through the very functions a single run uses: ``twmr_control.controller.
+control_step`` with ``xp=NUMPY``, the reference sampled once per control step as scalars
+and broadcast, and the plant math ``twmr_sim.plant.rk4_hold`` (``plant_hold``): compiled
+by numba and looped over the variants when numba is installed (``twmr_sim.kernels``; it
+cuts a sweep's CPU time by about 3.5×), else through ``integrate_hold`` with ``xp=NUMPY``.
+Every operation acts element by element, so a variant's outcome does not depend on the
+batch it runs in, and equals its single ``run_offline`` run to rounding (the numpy and
+Python-float versions of cos, sin and tanh may differ in the last bit).
 
 Memory stays bounded: no full time series is kept. ``OnlineMetrics`` folds windows of
 ``BLOCK_STEPS`` control samples into running sums, extrema and last-violation times that
@@ -32,18 +35,19 @@ import numpy as np
 
 from twmr_control.controller import control_step, ControllerConfig, ControllerState, Gains
 from twmr_control.tracking import tracking_error
+from twmr_sim import kernels
 from twmr_sim.array_math import NUMPY
 from twmr_sim.disturbance import Disturbance
 from twmr_sim.dynamics import PlantCoefficients, TorqueMap
 from twmr_sim.errors import ParameterError
 from twmr_sim.metrics import SETTLING_BANDS, STEADY_AFTER_S
-from twmr_sim.plant import integrate_hold
+from twmr_sim.plant import DISTURBANCE_CODES, integrate_hold
 from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.scenario import Scenario
 
 DEFAULT_CHUNK = 1000
-# Control samples folded into the online metrics at a time: 128 × 1000 variants × 8 B × 7
-# buffers ≈ 7 MB per chunk. Fixed, so that the order of every sum (and hence every bit of
+# Control samples folded into the online metrics at a time: 128 × 1000 variants × 8 B × 10
+# buffers ≈ 10 MB per chunk. Fixed, so that the order of every sum (and hence every bit of
 # the result) is independent of the chunk size.
 BLOCK_STEPS = 128
 # The buffered quantities a failure is looked for in, in this order.
@@ -209,6 +213,46 @@ def _zero_lanes(value: Any, lanes: np.ndarray) -> Any:
     return value
 
 
+PlantHold = Callable[[np.ndarray, Any, Any, float], None]
+
+
+def plant_hold(coefficients: PlantCoefficients, disturbance: Disturbance, step: float,
+               substeps: int) -> PlantHold:
+    """The batch's plant: ``advance(state, tau_r, tau_l, t0)`` runs ``integrate_hold`` for
+    every variant, in place on the (7, N) ``state``.
+
+    Compiled (``twmr_sim.kernels``: ``plant.rk4_hold`` per variant, equal to a single run's
+    float path to the last bit) when numba is installed, else ``integrate_hold`` on numpy
+    arrays (equal to rounding: numpy's cos and sin may differ from libm's in the last bit).
+
+    Args:
+        coefficients: the variants' ``PlantCoefficients``, (N,) arrays as entries.
+        disturbance: the variants' ``Disturbance`` of one kind, (N,) arrays as numbers.
+        step: RK4 step [s]; substeps: RK4 steps per hold.
+    """
+    kernel = kernels.batch_hold()
+    if kernel is None:
+        def advance_numpy(state: np.ndarray, tau_r: Any, tau_l: Any, t0: float) -> None:
+            state[:] = integrate_hold(tuple(state), tau_r, tau_l, t0, step, substeps,
+                                      coefficients, disturbance, xp=NUMPY)
+        return advance_numpy
+
+    a, c, f = (np.array(matrix, dtype=float) for matrix in coefficients[:3])   # (4, N)
+    b, r = np.array(coefficients.b, dtype=float), np.array(coefficients.r, dtype=float)
+    code = DISTURBANCE_CODES[disturbance.kind]
+    offset, amplitude, step_change = (np.array(pair, dtype=float) for pair in (
+        disturbance.offset, disturbance.amplitude, disturbance.step))       # (2, N)
+    frequency, phase, step_time = (np.array(value, dtype=float) for value in (
+        disturbance.frequency_hz, disturbance.phase_rad, disturbance.step_time_s))
+
+    def advance_compiled(state: np.ndarray, tau_r: Any, tau_l: Any, t0: float) -> None:
+        kernel(state, np.ascontiguousarray(tau_r, dtype=float),
+               np.ascontiguousarray(tau_l, dtype=float), a, c, f, b, r, code, offset,
+               amplitude, frequency, phase, step_change, step_time, t0, step, substeps)
+
+    return advance_compiled
+
+
 def simulate_chunk(scenarios: Sequence[Scenario],
                    progress: Optional[ProgressCallback] = None) -> List[VariantOutcome]:
     """Simulate variants that share one ``batch_key`` together (see ``run_batch``).
@@ -233,9 +277,10 @@ def simulate_chunk(scenarios: Sequence[Scenario],
     sample = first.trajectory.sample
     plant_limit = first.plant.torque_limit_nm
     poses = [s.plant.initial_pose for s in scenarios]
-    state: Tuple[Any, ...] = (
-        _stack([p.x for p in poses]), _stack([p.y for p in poses]),
-        _stack([p.phi for p in poses]), *(np.zeros(size) for _ in range(4)))
+    state = np.zeros((7, size))                 # rows as dynamics.State, updated in place
+    state[0], state[1], state[2] = ([p.x for p in poses], [p.y for p in poses],
+                                    [p.phi for p in poses])
+    advance = plant_hold(coefficients, disturbance, step_s, substeps)
     controller_state = ControllerState()
     metrics = OnlineMetrics(size)
     failed = np.zeros(size, dtype=bool)
@@ -245,12 +290,13 @@ def simulate_chunk(scenarios: Sequence[Scenario],
     rows = min(BLOCK_STEPS, steps + 1)
     times = np.empty(rows)
     reference = np.empty((3, rows))
-    buffers = np.empty((len(WATCHED), rows, size))
+    # WATCHED, then the controller's tracking errors (e1, e2, e3) of the same samples
+    buffers = np.empty((len(WATCHED) + 3, rows, size))
 
     def flush(count: int) -> None:
         """Fold ``count`` buffered samples into the metrics and retire failed variants."""
         block = buffers[:, :count]
-        finite = np.isfinite(block)                        # (quantity, row, variant)
+        finite = np.isfinite(block[:len(WATCHED)])         # (quantity, row, variant)
         bad_rows = ~finite.all(axis=0)
         new = bad_rows.any(axis=0) & ~failed
         if new.any():
@@ -262,10 +308,9 @@ def simulate_chunk(scenarios: Sequence[Scenario],
             failed[new] = True
         metrics.update(times[:count], block[0], block[1], block[2], block[3],
                        reference[0, :count], reference[1, :count], reference[2, :count],
-                       block[5], block[6])
+                       block[5], block[6], errors=(block[7], block[8], block[9]))
         if failed.any():  # finite values from here on: a failed variant stays inert
-            for value in state:
-                _zero_lanes(value, failed)
+            state[:, failed] = 0.0
             for name in ('integral1', 'integral2', 'prev_e_v1', 'prev_e_v2'):
                 setattr(controller_state, name,
                         _zero_lanes(getattr(controller_state, name), failed))
@@ -283,7 +328,9 @@ def simulate_chunk(scenarios: Sequence[Scenario],
             tau_r, tau_l = command.tau_r, command.tau_l
             times[row] = t
             reference[:, row] = point.x, point.y, point.phi
-            for slot, value in enumerate((x, y, phi, v, omega, tau_r, tau_l)):
+            buffers[:5, row] = state[:5]                   # x, y, phi, v, omega
+            for slot, value in enumerate((tau_r, tau_l, command.e1, command.e2, command.e3),
+                                         start=5):
                 buffers[slot, row] = value
             row += 1
             if row == rows or k == steps:
@@ -296,8 +343,7 @@ def simulate_chunk(scenarios: Sequence[Scenario],
                 if plant_limit > 0.0:                      # as Plant.limit
                     tau_r = NUMPY.clip(tau_r, -plant_limit, plant_limit)
                     tau_l = NUMPY.clip(tau_l, -plant_limit, plant_limit)
-                state = integrate_hold(state, tau_r, tau_l, t, step_s, substeps,
-                                       coefficients, disturbance, xp=NUMPY)
+                advance(state, tau_r, tau_l, t)
         results = metrics.results()
     return [VariantOutcome(None, failures[i], float(failed_at[i])) if failed[i]
             else VariantOutcome(results[i]) for i in range(size)]
@@ -354,7 +400,8 @@ class OnlineMetrics:
         self.last_torque: Optional[np.ndarray] = None
 
     def update(self, t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any,
-               phi_r: Any, tau_r: Any, tau_l: Any) -> None:
+               phi_r: Any, tau_r: Any, tau_l: Any,
+               errors: Optional[Tuple[Any, Any, Any]] = None) -> None:
         """Fold in a window of samples, in time order.
 
         Args:
@@ -363,14 +410,23 @@ class OnlineMetrics:
                 (rows, batch).
             x_r, y_r, phi_r: the reference pose, shape (rows,) or (rows, batch).
             tau_r, tau_l: commanded wheel torques [N·m], shape (rows, batch).
+            errors: (e1, e2, e3) [m, m, rad] of these poses when already known (the batch
+                has them from ``control_step``: its trigonometry was a third of this
+                method's time), shape (rows, batch); else ``tracking_error`` of the poses.
         """
         t = np.asarray(t, dtype=float)
         if t.size == 0:
             return
-        column = (lambda a: np.asarray(a, dtype=float).reshape(t.size, -1))
-        x, y, phi, v, x_r, y_r, phi_r, tau_r, tau_l = (
-            column(a) for a in (x, y, phi, v, x_r, y_r, phi_r, tau_r, tau_l))
-        e1, e2, e3 = tracking_error(x, y, phi, x_r, y_r, phi_r, NUMPY)
+
+        def column(values: Any) -> np.ndarray:
+            return np.asarray(values, dtype=float).reshape(t.size, -1)
+
+        v, tau_r, tau_l = column(v), column(tau_r), column(tau_l)
+        if errors is None:
+            e1, e2, e3 = tracking_error(column(x), column(y), column(phi), column(x_r),
+                                        column(y_r), column(phi_r), NUMPY)
+        else:
+            e1, e2, e3 = (column(error) for error in errors)
         torques = np.stack([tau_r, tau_l])                 # (wheel, row, variant)
         if self.t_first is None:
             self.t_first = float(t[0])

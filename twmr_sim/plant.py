@@ -2,8 +2,9 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The simulated plant: fixed-step RK4 of the dynamics under a zero-order-held torque.
 
-``integrate_hold`` is the one integrator: the offline runner, the batch engine and the
-plant node all advance the plant through it (via ``Plant`` for single runs).
+``rk4_hold`` is the one integrator: the offline runner and the plant node advance the
+plant through ``integrate_hold`` (via ``Plant``), the batch engine through the same
+function on numpy arrays or compiled by numba (``twmr_sim.kernels``).
 
 Safety: a frictionless plant under zero torque coasts forever, so a plant whose commands
 stop must do something. ``CommandWatchdog`` holds the last command for at most
@@ -14,11 +15,12 @@ with at most ``brake_torque_nm`` (``Plant.advance_without_command``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 from typing import Any, Mapping, Optional, Tuple
 
 from twmr_sim.array_math import SCALAR
-from twmr_sim.disturbance import Disturbance
-from twmr_sim.dynamics import inertia_entries, PlantCoefficients, State
+from twmr_sim.disturbance import Disturbance, KINDS
+from twmr_sim.dynamics import inertia_entries, Mat2, PlantCoefficients, State
 from twmr_sim.errors import ParameterError
 from twmr_sim.pose import Pose2D
 from twmr_sim.parameters import check_known, subtree
@@ -34,34 +36,97 @@ def integrate_hold(state: State, tau_r: Any, tau_l: Any, t0: float, step: float,
     """Advance ``state`` by ``substeps`` classical RK4 steps of ``step`` [s] from ``t0`` [s],
     with wheel torques τ = [tau_r, tau_l] [N·m] held constant (zero-order hold).
 
-    This is ``dynamics.state_derivative`` under RK4, written out with local variables: the
-    paper run takes 245 660 steps, and in pure Python the tuple and call overhead of the
-    generic form would triple its cost (a test holds the two to 1e-12). Wheel angles are
-    linear in (s, φ), so their RK4 increments are T applied to those of the travelled
-    distance s = ∫v dt and of φ.
+    ``rk4_hold`` with ``xp``'s cos and sin: Python floats (``SCALAR``) or numpy arrays of
+    variants (``NUMPY``). The batch engine runs the same ``rk4_hold`` compiled when numba is
+    installed (``twmr_sim.kernels``).
     """
-    a, (c11, c12, c21, c22), (f11, f12, f21, f22) = (
-        coefficients.A, coefficients.C, coefficients.F)
+    kind, offset, amplitude, frequency_hz, phase_rad, step_change, step_time_s = disturbance
+    a, c, f, b, r = coefficients
+    return rk4_hold(xp.cos, xp.sin, state, tau_r, tau_l, a, c, f, b, r,
+                    DISTURBANCE_CODES[kind], offset, amplitude, frequency_hz, phase_rad,
+                    step_change, step_time_s, t0, step, substeps)
+
+
+# Integer codes of the disturbance kinds, for ``rk4_hold`` (compiled code cannot branch on
+# the kind's name cheaply): none 0, constant 1, sinusoid 2, step 3.
+DISTURBANCE_CODES = {kind: code for code, kind in enumerate(KINDS)}
+_NONE, _CONSTANT, _SINUSOID, _STEP = (DISTURBANCE_CODES[kind]
+                                      for kind in ('none', 'constant', 'sinusoid', 'step'))
+
+
+def rk4_hold(cos: Any, sin: Any, state: State, tau_r: Any, tau_l: Any, a: Mat2, c: Mat2,
+             f: Mat2, b: Any, r: Any, disturbance_code: int, offset: Tuple[Any, Any],
+             amplitude: Tuple[Any, Any], frequency_hz: Any, phase_rad: Any,
+             step_change: Tuple[Any, Any], step_time_s: Any, t0: float, step: float,
+             substeps: int) -> State:
+    """The plant math of ``integrate_hold``, written once for every way it runs.
+
+    ``substeps`` classical RK4 steps of ``step`` [s] from ``t0`` [s] of
+    ``dynamics.state_derivative`` under the held wheel torques (tau_r, tau_l) [N·m], with
+    the disturbance f(t) of ``Disturbance.at`` (NOTES §1): its kind as ``disturbance_code``
+    (``DISTURBANCE_CODES``) and its fields as plain values, ``step_change`` being
+    ``Disturbance.step``. ``a``, ``c``, ``f``, ``b``, ``r`` are ``PlantCoefficients``.
+
+    Only arithmetic, comparisons and the ``cos`` and ``sin`` passed in, so that one
+    definition serves Python floats (``math.cos``, ``math.sin``: the single run), numpy
+    arrays of variants (``np.cos``, ``np.sin``) and numba's compiled batch loop
+    (``twmr_sim.kernels``), which with the same expressions in the same order gives the
+    float results to the last bit.
+
+    Written out with local variables: the paper run takes 245 660 steps, and in pure Python
+    the tuple and call overhead of the generic form would triple its cost (a test holds the
+    two to 1e-12). Wheel angles are linear in (s, φ), so their RK4 increments are T applied
+    to those of the travelled distance s = ∫v dt and of φ.
+    """
+    c11, c12, c21, c22 = c
+    f11, f12, f21, f22 = f
     base_v = a[0] * tau_r + a[1] * tau_l
     base_w = a[2] * tau_r + a[3] * tau_l
-    b_over_r = coefficients.b / coefficients.r
-    inv_r = 1.0 / coefficients.r
-    cos, sin = xp.cos, xp.sin
+    b_over_r = b / r
+    inv_r = 1.0 / r
     half = 0.5 * step
     sixth = step / 6.0
-    constant = disturbance.is_zero
     av0 = av1 = av2 = base_v
     aw0 = aw1 = aw2 = base_w
+    sinusoid = stepped = False
+    if disturbance_code != _NONE:
+        offset1, offset2 = offset
+        if disturbance_code == _CONSTANT:
+            av0 = av1 = av2 = base_v - offset1
+            aw0 = aw1 = aw2 = base_w - offset2
+        elif disturbance_code == _SINUSOID:
+            # f = offset + amplitude · sin θ, θ = 2π f t + phase. (sin θ, cos θ) at the stage
+            # times t0 + k·step/2 by rotating by δ = 2π f step/2: two sin/cos pairs per hold
+            # instead of three sin per step (which were a third of the batch kernel's time),
+            # equal to sin(θ) to a few ulp.
+            sinusoid = True
+            gain1, gain2 = amplitude
+            angle = 2.0 * math.pi * frequency_hz * t0 + phase_rad
+            wave, wave_cos = sin(angle), cos(angle)
+            turn = 2.0 * math.pi * frequency_hz * half
+            turn_sin, turn_cos = sin(turn), cos(turn)
+        else:  # f = offset + step · [t ≥ step time]
+            stepped = True
+            gain1, gain2 = step_change
     x, y, phi, v, w, theta_r, theta_l = state
     for i in range(substeps):
-        if not constant:
+        if sinusoid:
+            on0 = wave
+            wave, wave_cos = (wave * turn_cos + wave_cos * turn_sin,
+                              wave_cos * turn_cos - wave * turn_sin)
+            on1 = wave
+            wave, wave_cos = (wave * turn_cos + wave_cos * turn_sin,
+                              wave_cos * turn_cos - wave * turn_sin)
+            on2 = wave
+        elif stepped:
             t = t0 + i * step
-            f1, f2 = disturbance.at(t, xp)
-            av0, aw0 = base_v - f1, base_w - f2
-            f1, f2 = disturbance.at(t + half, xp)
-            av1, aw1 = base_v - f1, base_w - f2
-            f1, f2 = disturbance.at(t + step, xp)
-            av2, aw2 = base_v - f1, base_w - f2
+            on0 = (t >= step_time_s) * 1.0
+            on1 = (t + half >= step_time_s) * 1.0
+            on2 = (t + step >= step_time_s) * 1.0
+        if sinusoid or stepped:
+            av0, aw0 = base_v - (offset1 + gain1 * on0), base_w - (offset2 + gain2 * on0)
+            av1, aw1 = base_v - (offset1 + gain1 * on1), base_w - (offset2 + gain2 * on1)
+            av2, aw2 = base_v - (offset1 + gain1 * on2), base_w - (offset2 + gain2 * on2)
         # stage 1 at (x, …); each stage: ẋ = v cos φ, ẏ = v sin φ, φ̇ = ω, ż as in dynamics
         dv1 = av0 - w * (c11 * v + c12 * w) - (f11 * v + f12 * w)
         dw1 = aw0 - w * (c21 * v + c22 * w) - (f21 * v + f22 * w)
