@@ -41,6 +41,7 @@ setup(
         'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',
                  'ruff'],
         'cluster': ['dask[distributed]'],
+        'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)
     },
     zip_safe=True,
     maintainer='twmr developers',

@@ -15,7 +15,8 @@ ratio between them means something where absolute times do not. Rows:
 - the control law alone: µs per ``control_step``;
 - odometry-to-torque latency across processes (a Python driver ↔ ``controller_node``);
 - the recorder: sustained messages/s with zero loss, in one process;
-- the batch engine: variants per second of the full paper run.
+- the batch engine: variants per second of the full paper run (``twmr sweep`` of
+  ``config/sweeps/robustness.yaml``).
 
 ``--quick`` shortens everything (a smoke test: it finishes in about a minute); the table is
 also written as JSON (``--out``) so successive runs can be compared.
@@ -385,6 +386,19 @@ def bench_recorder(messages: int, repeats: int) -> List[Row]:
                      lost=lost)]
 
 
+def bench_batch(variants: int, duration_s: Optional[float], repeats: int) -> List[Row]:
+    """``twmr sweep config/sweeps/robustness.yaml`` on the default workers."""
+    from twmr_sim.sweep import bench_sweep
+    runs = [bench_sweep(variants, duration_s) for _ in range(repeats)]
+    first = runs[0]
+    label = (f"{first['variants']} variants × {first['duration_s']:g} s, "
+             f"{first['workers']} workers, plant kernel {first['plant_kernel']}")
+    return [_summary(f'batch sweep ({label}): variants/s', 'variants/s',
+                     [r['variants_per_s'] for r in runs]),
+            _summary(f'batch sweep ({label}): wall time', 's', [r['wall_s'] for r in runs],
+                     cpu_s=statistics.median(r['cpu_s'] for r in runs))]
+
+
 # ------------------------------------------------------------------ table
 
 
@@ -399,6 +413,8 @@ BENCHES: Dict[str, Callable[[bool], List[Row]]] = {
                                                        1 if quick else 3),
     'latency': lambda quick: bench_latency(100 if quick else 1000),
     'recorder': lambda quick: bench_recorder(2000 if quick else 50000, 1 if quick else 3),
+    'batch': lambda quick: bench_batch(20 if quick else 1000, 12.0 if quick else None,
+                                       1 if quick else 1),
 }
 
 
