@@ -39,15 +39,20 @@ def subtree(flat: Mapping[str, Any], prefix: str) -> Flat:
     return {key[cut:]: value for key, value in flat.items() if key.startswith(prefix + '.')}
 
 
-def read_parameter_file(path: Path) -> Dict[str, Flat]:
-    """Read a ROS 2 parameter file into ``{node_name: {dotted.name: value}}``."""
-    path = Path(path)
+def read_yaml(path: Path) -> Any:
+    """A YAML file's document, or ConfigFileError naming the file and what is wrong."""
     try:
-        document = yaml.safe_load(path.read_text())
+        return yaml.safe_load(Path(path).read_text())
     except OSError as exc:
         raise ConfigFileError(f'{path}: cannot read ({exc.strerror})') from None
     except yaml.YAMLError as exc:
         raise ConfigFileError(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None
+
+
+def read_parameter_file(path: Path) -> Dict[str, Flat]:
+    """Read a ROS 2 parameter file into ``{node_name: {dotted.name: value}}``."""
+    path = Path(path)
+    document = read_yaml(path)
     if not isinstance(document, Mapping):
         raise ConfigFileError(f'{path}: expected a mapping of node names to ros__parameters')
     nodes: Dict[str, Flat] = {}

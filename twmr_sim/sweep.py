@@ -50,7 +50,7 @@ from twmr_sim.batch import DEFAULT_CHUNK, positive_int, run_batch, VariantOutcom
 from twmr_sim.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.outputs import default_run_dir, staged_output
 from twmr_sim.parameters import (default_config_dir, Flat, flatten, merge_files, NODES,
-                                 paper_config_path, WILDCARD)
+                                 paper_config_path, read_yaml, WILDCARD)
 from twmr_sim.scenario import Scenario, scenario_path
 from twmr_sim.validation import finite_float, positive
 
@@ -302,13 +302,7 @@ def _resolve_base(text: Any, spec_dir: Path, where: str) -> Path:
 def load_spec(path: Path) -> SweepSpec:
     """Read and validate a sweep spec; every error names the file and the key."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigFileError(f'{path}: cannot read ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        raise ConfigFileError(f'{path}: not valid YAML ({exc})'.replace('\n', ' ')) from None
-    return parse_spec(document, path)
+    return parse_spec(read_yaml(path), path)
 
 
 def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
