@@ -22,11 +22,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from twmr_control.controller_node import ControllerNode, STATE_FIELDS
+from twmr_control.controller_node import ControllerNode
 from twmr_control.tracking import tracking_error
 from twmr_sim.ros_common import fill_odometry
 
-DEADLINE_S = 30.0
+from ros_helpers import spin_for, spin_until, state_of
+
 QUIET_S = 0.3  # after draining: nothing more may arrive in this time
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -53,28 +54,7 @@ def robot_near(reference: Tuple[float, ...]) -> Tuple[float, float, float, float
             y_r - 0.01 * math.sin(phi_r) - 0.005 * math.cos(phi_r), phi_r - 0.02, 0.048, 0.02)
 
 
-def spin_until(executor: SingleThreadedExecutor, predicate: Callable[[], bool], what: Any,
-               timeout_s: float = DEADLINE_S) -> None:
-    """Spin until ``predicate()``; fail naming ``what`` (a string or a callable giving one)."""
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout_s:g} s waiting for '
-                        f'{what() if callable(what) else what}')
-        executor.spin_once(timeout_sec=0.02)
 
-
-def spin_for(executor: SingleThreadedExecutor, seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.02)
-
-
-def state_of(msg: Float64MultiArray) -> Dict[str, float]:
-    """~/state as a dict, by the field names the message carries."""
-    fields = msg.layout.dim[0].label.split(',')
-    assert tuple(fields) == STATE_FIELDS
-    return dict(zip(fields, msg.data))
 
 
 class Driver(Node):

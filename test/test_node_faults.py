@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 import pytest
@@ -27,13 +27,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray
 
 from twmr_control.controller import ControllerState, control_step
-from twmr_control.controller_node import ControllerNode, STATE_FIELDS
+from twmr_control.controller_node import ControllerNode
 from twmr_control.reference import carry_forward
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.plant_node import PlantNode
 from twmr_sim.ros_common import fill_odometry, read_odometry
 
-DEADLINE_S = 30.0
+from ros_helpers import spin_for, spin_until, state_of
+
 QUIET_S = 0.3  # a message that was going to come would have come by then
 PERIOD_NS = 10_000_000
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -46,28 +47,7 @@ REFERENCE = ReferencePoint(0.25, 0.40, 0.0, 0.05, 0.0)
 LONG_TIMEOUT = Parameter('odom_timeout_s', value=60.0)  # never, unless a test wants it
 
 
-def spin_until(executor: SingleThreadedExecutor, predicate: Callable[[], bool], what: Any,
-               timeout_s: float = DEADLINE_S) -> None:
-    """Spin until ``predicate()``; fail naming ``what`` (a string or a callable giving one)."""
-    deadline = time.monotonic() + timeout_s
-    while not predicate():
-        if time.monotonic() > deadline:
-            pytest.fail(f'timed out after {timeout_s:g} s waiting for '
-                        f'{what() if callable(what) else what}')
-        executor.spin_once(timeout_sec=0.02)
 
-
-def spin_for(executor: SingleThreadedExecutor, seconds: float) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.02)
-
-
-def state_of(msg: Float64MultiArray) -> Dict[str, float]:
-    """~/state as a dict, by the field names the message carries."""
-    fields = msg.layout.dim[0].label.split(',')
-    assert tuple(fields) == STATE_FIELDS
-    return dict(zip(fields, msg.data))
 
 
 def measured_at(k: int) -> Tuple[float, float, float, float, float]:

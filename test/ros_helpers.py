@@ -1,0 +1,39 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""Small helpers the node tests share: bounded spinning and reading ``~/state``."""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Dict
+
+import pytest
+from rclpy.executors import Executor
+from std_msgs.msg import Float64MultiArray
+
+from twmr_control.controller_node import STATE_FIELDS
+
+DEADLINE_S = 30.0
+
+
+def spin_until(executor: Executor, predicate: Callable[[], bool], what: Any,
+               timeout_s: float = DEADLINE_S) -> None:
+    """Spin until ``predicate()``; fail naming ``what`` (a string or a callable giving one)."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout_s:g} s waiting for '
+                        f'{what() if callable(what) else what}')
+        executor.spin_once(timeout_sec=0.02)
+
+
+def spin_for(executor: Executor, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
+
+
+def state_of(msg: Float64MultiArray) -> Dict[str, float]:
+    """~/state as a dict, by the field names the message carries."""
+    fields = msg.layout.dim[0].label.split(',')
+    assert tuple(fields) == STATE_FIELDS
+    return dict(zip(fields, msg.data))
