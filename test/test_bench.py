@@ -14,7 +14,7 @@ from twmr_sim.bench import BENCHES
 from twmr_sim.cli import main
 
 
-def test_quick_bench_writes_every_row_as_json(tmp_path, capsys) -> None:
+def test_quick_bench_writes_every_row_as_json(tmp_path, capfd) -> None:
     out = tmp_path / 'bench.json'
     assert main(['bench', '--quick', '--out', str(out)]) == 0
     result = json.loads(out.read_text())
@@ -25,5 +25,5 @@ def test_quick_bench_writes_every_row_as_json(tmp_path, capsys) -> None:
         assert 'error' not in row, row
         assert row['min'] <= row['median'] <= row['max'], row
         assert all(math.isfinite(row[key]) and row[key] > 0 for key in ('median', 'min', 'max'))
-    table = capsys.readouterr().out
+    table = capfd.readouterr().out
     assert all(row['name'] in table for row in result['rows'])

@@ -19,7 +19,7 @@ the file has as a number, so a non-number is tried without the file.
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
+from contextlib import contextmanager, ExitStack
 import math
 import os
 from pathlib import Path
@@ -136,11 +136,19 @@ def test_three_processes_track_the_path_in_lockstep(ros_context, tmp_path):
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        observer.create_subscription(Odometry, '/ground_truth', keep(truth), deep)
-        observer.create_subscription(Odometry, '/reference', keep(reference), latched)
+        subscriptions = [
+            observer.create_subscription(Odometry, '/ground_truth', keep(truth), deep),
+            observer.create_subscription(Odometry, '/reference', keep(reference), latched)]
         executor.add_node(observer)
-        with children([(module, PAPER) for module in NODES], tmp_path) as nodes:
+        # plant and path first, and the controller (without which the plant cannot step)
+        # only once this observer is matched with them, so it sees the run from t = 0
+        with children([(module, PAPER) for module in NODES[:2]], tmp_path) as nodes, \
+                ExitStack() as later:
             deadline = time.monotonic() + RUN_TIMEOUT_S
+            while not all(sub.get_publisher_count() for sub in subscriptions):
+                executor.spin_once(timeout_sec=0.1)
+                assert time.monotonic() < deadline, 'observer never matched plant and path'
+            nodes += later.enter_context(children([(NODES[2], PAPER)], tmp_path))
             while not truth or max(truth) < SIM_END_NS:
                 executor.spin_once(timeout_sec=0.1)
                 for child in nodes:

@@ -28,7 +28,6 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
@@ -38,8 +37,9 @@ from twmr_control.controller import (ControllerConfig,
 from twmr_control.reference import ReferenceBuffer
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.errors import ParameterError, TwmrError
-from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, packaged_defaults,
-                                 ParamInfo, read_odometry, refuse, run_node, TwmrNode)
+from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, LATCHED_QOS,
+                                 packaged_defaults, ParamInfo, read_odometry, refuse, run_node,
+                                 STREAM_QOS, TwmrNode)
 from twmr_sim.validation import choice, positive
 
 STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
@@ -47,7 +47,7 @@ STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', '
                 'odom_timeouts')
 REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
 NODE_DEFAULTS: Dict[str, Any] = {'odom_timeout_s': 0.5, 'reference_sync': 'auto',
-                                 'reference_timeout_s': 0.2}  # CONTROLLER_NODE_PARAMETERS
+                                 'reference_timeout_s': 0.2, 'reference_max_gap_s': 10.0}
 
 PARAMETERS = {
     'control_rate_hz': ParamInfo('nominal control rate [Hz]', 1.0, 10000.0, read_only=True),
@@ -65,6 +65,8 @@ PARAMETERS = {
     'reference_sync': ParamInfo('auto | exact | extrapolate (see node docstring)'),
     'reference_timeout_s': ParamInfo('exact sync: longest wait for a matching reference [s]',
                                      0.0, 60.0),
+    'reference_max_gap_s': ParamInfo('longest time a reference is carried forward or back to '
+                                     'an odometry stamp [s]', 1e-3, 3600.0),
 }
 WARN_PERIOD_S = 1.0
 
@@ -85,11 +87,7 @@ class ControllerNode(TwmrNode):
         self.state = ControllerState()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                              reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        reliable, latched = STREAM_QOS, LATCHED_QOS
         self._torque_pub = self.publisher(Float64MultiArray, 'wheel_torques', reliable)
         self._state_pub = self.publisher(Float64MultiArray, '~/state', reliable)
         self.subscription(Odometry, 'odom', self._on_odometry, reliable)
@@ -124,6 +122,8 @@ class ControllerNode(TwmrNode):
             'reference_sync': choice('controller_node.reference_sync', flat['reference_sync'],
                                      REFERENCE_SYNC),
             'reference_timeout_s': float(flat['reference_timeout_s']),
+            'reference_max_gap_s': positive('controller_node.reference_max_gap_s',
+                                            flat['reference_max_gap_s']),
         }
         return controller_config_from_parameters(flat), node_only
 
@@ -140,6 +140,7 @@ class ControllerNode(TwmrNode):
             sync = 'exact' if sim_time else 'extrapolate'
         self._exact = sync == 'exact'
         self._reference_timeout_s = node_only['reference_timeout_s']
+        self._max_gap_ns = round(node_only['reference_max_gap_s'] * 1e9)
 
     def _on_set_parameters(self, parameters: List[Any]) -> Any:
         """Live changes: validated as a whole, applied from the next step on."""
@@ -195,10 +196,12 @@ class ControllerNode(TwmrNode):
 
     def _compute(self, odometry: Tuple[int, float, float, float, float, float]) -> None:
         t_ns, x, y, phi, v, omega = odometry
-        reference = self._references.at(t_ns)
+        reference = self._references.at(t_ns, self._max_gap_ns)
         if reference is None:
             self._pending = (odometry, time.monotonic())
-            self._warn('noref', 'odometry received but no reference yet; waiting')
+            self._warn('noref', f'no reference within {self._max_gap_ns * 1e-9:g} s of the '
+                                f'odometry stamp {t_ns * 1e-9:.3f} s; waiting (if references '
+                                'do arrive, their clock differs from the odometry\'s)')
             return
         self._last_stamp_ns = t_ns
         t = t_ns * 1e-9

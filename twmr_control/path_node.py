@@ -24,13 +24,13 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from twmr_control.trajectory import Trajectory, trajectory_from_parameters
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.plant import period_ns
-from twmr_sim.ros_common import (declare_all, fill_odometry, packaged_defaults, ParamInfo,
-                                 run_node, TwmrNode, yaw_to_quaternion)
+from twmr_sim.ros_common import (declare_all, fill_odometry, LATCHED_QOS, packaged_defaults,
+                                 ParamInfo, run_node, TwmrNode, yaw_to_quaternion)
 
 NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05}
 PARAMETERS = {
@@ -58,10 +58,7 @@ class PathNode(TwmrNode):
         except ParameterError as exc:
             raise TwmrError(str(exc)) from None
         self._frame = str(flat['frame_id'])
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._reference_pub = self.publisher(Odometry, 'reference', latched)
+        self._reference_pub = self.publisher(Odometry, 'reference', LATCHED_QOS)
         path_pub = self.publisher(Path, 'path', QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))

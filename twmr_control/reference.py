@@ -47,12 +47,16 @@ class ReferenceBuffer:
     def has(self, t_ns: int) -> bool:
         return t_ns in self._by_stamp
 
-    def at(self, t_ns: int) -> Optional[ReferencePoint]:
-        """The reference valid at t_ns (module docstring); None before any reference."""
+    def at(self, t_ns: int, max_gap_ns: Optional[int] = None) -> Optional[ReferencePoint]:
+        """The reference valid at t_ns (module docstring); None before any reference, or
+        when the latest is more than ``max_gap_ns`` away from t_ns (two clocks that do not
+        agree, e.g. sim time against wall time, must not be bridged by extrapolation)."""
         exact = self._by_stamp.get(t_ns)
         if exact is not None:
             return exact
         if self.latest is None:
             return None
         stamp, reference = self.latest
+        if max_gap_ns is not None and abs(t_ns - stamp) > max_gap_ns:
+            return None
         return carry_forward(reference, (t_ns - stamp) / NS_PER_S)

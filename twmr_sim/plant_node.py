@@ -29,7 +29,6 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -40,7 +39,7 @@ from twmr_sim.odometry import OdometryChannel, odometry_faults_from_parameters
 from twmr_sim.plant import (CommandWatchdog, Plant, period_ns, plant_config_from_parameters,
                             watchdog_config_from_parameters)
 from twmr_sim.ros_common import (declare_all, fill_odometry, ns_to_stamp, packaged_defaults,
-                                 ParamInfo, run_node, TwmrNode)
+                                 ParamInfo, run_node, STREAM_QOS, TwmrNode)
 from twmr_sim.validation import non_negative, positive
 
 NODE_DEFAULTS: Dict[str, Any] = {
@@ -111,8 +110,7 @@ class PlantNode(TwmrNode):
         except ParameterError as exc:
             raise TwmrError(str(exc)) from None
 
-        reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                              reliability=ReliabilityPolicy.RELIABLE)
+        reliable = STREAM_QOS
         self._clock_pub = self.publisher(ClockMsg, '/clock', reliable)
         self._odom_pub = self.publisher(Odometry, 'odom', reliable)
         self._truth_pub = self.publisher(Odometry, 'ground_truth', reliable)

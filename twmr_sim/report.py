@@ -295,6 +295,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
     config = controller_config_from_parameters(flat)
     sync = flat.get('reference_sync', 'auto')
     exact = sync == 'exact' or (sync == 'auto' and bool(flat.get('use_sim_time', False)))
+    max_gap_ns = round(float(flat.get('reference_max_gap_s', 10.0)) * 1e9)
     reader = BagReader(bag_path(run))
     odom, reference = reader.require_topics([_topic(namespace, 'odom'),
                                              _topic(namespace, 'reference')])
@@ -312,7 +313,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
 
     def step(t_ns: int, values: Tuple[float, ...]) -> Tuple[int, Tuple[float, float],
                                                              Optional[Tuple[float, float]]]:
-        ref = buffer.at(t_ns)
+        ref = buffer.at(t_ns, max_gap_ns)
         out = control_step(state, config, t_ns * 1e-9, *values, *ref)  # type: ignore[misc]
         return t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
 
@@ -322,14 +323,15 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
         if message.topic == reference:
             if all(map(math.isfinite, values)):
                 buffer.add(t_ns, ReferencePoint(*values))
-            if pending is not None and t_ns >= pending[0]:
+            if pending is not None and (t_ns >= pending[0] or not exact) \
+                    and buffer.at(pending[0], max_gap_ns) is not None:
                 yield step(*pending)
                 pending = None
             continue
         if not all(map(math.isfinite, values)) or (last is not None and t_ns <= last):
             continue
         last = t_ns
-        if (exact and not buffer.has(t_ns)) or buffer.latest is None:
+        if (exact and not buffer.has(t_ns)) or buffer.at(t_ns, max_gap_ns) is None:
             pending = (t_ns, values)
             continue
         yield step(t_ns, values)

@@ -21,6 +21,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from twmr_sim.errors import TwmrError
 from twmr_sim.parameters import Flat, node_parameters, read_parameter_file, paper_config_path
@@ -29,6 +30,16 @@ from twmr_sim.plant import NS_PER_S
 RCLError = rclpy_implementation.RCLError
 
 # ---------------------------------------------------------------- nodes
+
+# The contract topics' QoS. Reliable with a deep writer history, so that a slow reader in
+# another process (a recorder, an analysis node) has 100 messages of slack before a
+# keep-last writer overwrites what it has not acknowledged. ``reference`` is also
+# transient local, so a controller that starts late gets the current reference at once.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class TwmrNode(Node):
