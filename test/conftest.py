@@ -8,6 +8,7 @@ discovery on localhost. Child processes started by tests inherit the same enviro
 """
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 from pathlib import Path
@@ -37,6 +38,7 @@ def _claim_domain_id() -> int:
             handle.close()
             continue
         _domain_lock = handle
+        atexit.register(handle.close)  # the lock is held for the whole session
         return domain
     raise RuntimeError('no free ROS domain id in 1..100 for this test session')
 
