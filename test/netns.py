@@ -28,10 +28,12 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 IP_TIMEOUT_S = 10.0
+RUNNING_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 20.0
 # Shared-memory files of Fast DDS (SHM transport, its port locks, data sharing): a process
 # with any of these mapped or open could bypass the veth.
@@ -98,6 +100,11 @@ class Side:
                               capture_output=True, text=True, timeout=IP_TIMEOUT_S)
         return done.stdout + done.stderr
 
+    def operstate(self) -> str:
+        """The veth's operational state (``UP`` once the kernel reports IFF_RUNNING)."""
+        links = json.loads(ip('-n', self.namespace, '-j', 'link', 'show', 'dev', self.veth))
+        return str(links[0].get('operstate', ''))
+
     def counters(self) -> Tuple[int, int]:
         """(rx_bytes, tx_bytes) of this side's veth."""
         links = json.loads(ip('-n', self.namespace, '-s', '-j', 'link', 'show', 'dev',
@@ -147,10 +154,29 @@ class VethPair:
                 ip('-n', ns, 'link', 'set', 'lo', 'up')
                 ip('-n', ns, 'addr', 'add', f'{side.address}/30', 'dev', side.veth)
                 ip('-n', ns, 'link', 'set', side.veth, 'up')
+            pair.wait_running()
         except NetnsError:
             pair.remove()
             raise
         return pair
+
+    def wait_running(self, timeout_s: float = RUNNING_TIMEOUT_S) -> None:
+        """Until both veths are operationally up (IFF_RUNNING), or NetnsError.
+
+        ``link set up`` returns before the kernel's link watcher (rate-limited to about one
+        run a second) has moved the operstate to UP. A Fast DDS participant created in that
+        window sees no running interface: its host id falls back to 0x017F and it announces
+        loopback locators only, so the other namespace can never reach it (its own
+        announcements still get through: discovery then fails one way only, for good).
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            states = {side.veth: side.operstate() for side in (self.plant, self.controller)}
+            if all(state == 'UP' for state in states.values()):
+                return
+            if time.monotonic() > deadline:
+                raise NetnsError(f'veths not operationally up after {timeout_s:g} s: {states}')
+            time.sleep(0.02)
 
     def cut(self) -> None:
         """The plant's veth down: the peer loses carrier too, nothing crosses either way."""
