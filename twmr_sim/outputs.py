@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 import shutil
 import tempfile
-from typing import Any, Iterator, Mapping, Optional, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -50,14 +50,9 @@ def write_metrics(path: Path, metrics: Mapping[str, Any]) -> None:
     path.write_text(json.dumps(metrics, indent=2) + '\n')
 
 
-def write_timeseries(path: Path, columns: Sequence[str], rows: np.ndarray,
-                     header_note: Optional[str] = None) -> None:
+def write_timeseries(path: Path, columns: Sequence[str], rows: np.ndarray) -> None:
     """CSV with full float precision (repr), so runs compare to the last bit."""
     with open(path, 'w') as handle:
         handle.write(','.join(columns) + '\n')
         for row in rows.tolist():
             handle.write(','.join(map(repr, row)) + '\n')
-
-
-def read_timeseries(path: Path) -> np.ndarray:
-    return np.loadtxt(path, delimiter=',', skiprows=1, ndmin=2)

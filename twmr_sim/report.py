@@ -19,7 +19,7 @@ from typing import Any, Dict, Iterator, List, Optional, Tuple
 
 import numpy as np
 
-from twmr_sim.bag.reader import BagMessage, BagReader
+from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
 from twmr_sim.metrics import compute_metrics
 from twmr_sim.outputs import staged_output, write_metrics, write_timeseries
@@ -317,21 +317,34 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
         out = control_step(state, config, t_ns * 1e-9, *values, *ref)  # type: ignore[misc]
         return t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
 
-    message: BagMessage
-    for message, msg in reader.deserialized([odom, reference]):
-        t_ns, values = _odometry(msg)
-        if message.topic == reference:
+    messages = [(message.topic == reference, *_odometry(msg))
+                for message, msg in reader.deserialized([odom, reference])]
+    if exact:
+        # Exact sync (lockstep): each odometry message was answered with the reference of
+        # its own stamp, whatever order the recorder happened to receive them in.
+        by_stamp = {t_ns: ReferencePoint(*values) for is_reference, t_ns, values in messages
+                    if is_reference and all(map(math.isfinite, values))}
+        for is_reference, t_ns, values in messages:
+            if is_reference or not all(map(math.isfinite, values)) \
+                    or (last is not None and t_ns <= last) or t_ns not in by_stamp:
+                continue
+            last = t_ns
+            out = control_step(state, config, t_ns * 1e-9, *values, *by_stamp[t_ns])
+            yield t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
+        return
+    # Extrapolate sync (wall time): the latest reference received before each odometry.
+    for is_reference, t_ns, values in messages:
+        if is_reference:
             if all(map(math.isfinite, values)):
                 buffer.add(t_ns, ReferencePoint(*values))
-            if pending is not None and (t_ns >= pending[0] or not exact) \
-                    and buffer.at(pending[0], max_gap_ns) is not None:
+            if pending is not None and buffer.at(pending[0], max_gap_ns) is not None:
                 yield step(*pending)
                 pending = None
             continue
         if not all(map(math.isfinite, values)) or (last is not None and t_ns <= last):
             continue
         last = t_ns
-        if (exact and not buffer.has(t_ns)) or buffer.at(t_ns, max_gap_ns) is None:
+        if buffer.at(t_ns, max_gap_ns) is None:
             pending = (t_ns, values)
             continue
         yield step(t_ns, values)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import math
 import signal
 import sys
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, List, Mapping, Optional, Sequence, Tuple
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
@@ -276,9 +276,3 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def topic_names(node: Node) -> Dict[str, str]:
-    """Resolved names of the contract topics, for log lines."""
-    return {name: node.resolve_topic_name(name) for name in
-            ('odom', 'ground_truth', 'joint_states', 'reference', 'path', 'wheel_torques')}
