@@ -241,16 +241,16 @@ class NamespacedProcess:
     """
 
     def __init__(self, name: str, side: Side, args: Sequence[str], env: Dict[str, str],
-                 folder: Path, niceness: int = 0) -> None:
+                 folder: Path, scheduling: Sequence[str] = ()) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         self.name = name
         self.side = side
         self._out = open(folder / f'{name}.stdout', 'w+')
         self._err = open(folder / f'{name}.stderr', 'w+')
-        # ``nice`` execs too, so the pid stays the Python process's.
-        prefix = ['nice', '-n', str(niceness)] if niceness else []
+        # ``scheduling``: a command that execs the rest (``chrt --rr 10``, ``nice -n 5``), so
+        # the pid stays the Python process's.
         self.process = subprocess.Popen(
-            ['ip', 'netns', 'exec', side.namespace, *prefix, sys.executable, *args],
+            ['ip', 'netns', 'exec', side.namespace, *scheduling, sys.executable, *args],
             cwd=PROJECT_ROOT, env=env, stdout=self._out, stderr=self._err, text=True)
         self._interrupted = False
 

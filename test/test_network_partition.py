@@ -10,7 +10,10 @@ them (``netns.VethPair``); DDS runs over UDPv4 only, so the veth is the only way
 crosses while the link is down).
 
 Start: C first, then P's recorder, each waited for until idle; the plant last, as it steps
-from the moment it exists. Once the robot tracks the path, the plant's veth goes down for
+from the moment it exists. The five run real-time (``SCHEDULING``), one partition run at a
+time on the machine (``machine_lock``), and a run that the machine stalled anyway (an
+odometry timeout besides the cut's) is made again (``RUN_ATTEMPTS``). Once the robot tracks
+the path, the plant's veth goes down for
 ``CUT_S`` seconds (of wall and of sim time) and comes back; the run goes on for at least
 ``AFTER_S`` seconds of sim time. From the bags, for ``timeout_action`` ``brake`` and ``zero``
 (one run each, shared by the tests):
@@ -25,7 +28,7 @@ from the moment it exists. Once the robot tracks the path, the plant's veth goes
   under 1 cm within the bound set by the kinematic controller's slow cross-track mode
   (``recovery_bound_s``), the run going on until it is;
 * the torque peak after the restore against the run's own start-up peak: reported as an
-  expected failure when above 1.1 × (it is, in about half the runs: see that test).
+  expected failure when above 1.1 × (it is in about half the runs: see that test).
 
 Times: the recorders stamp each message with the wall time it was taken; the plant's sim time
 at a wall instant is read off P's /clock (log time → stamp). The plant steps on a steady timer
@@ -38,12 +41,14 @@ from __future__ import annotations
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 import fcntl
+from functools import lru_cache
 import io
 import json
 import math
 import os
 from pathlib import Path
 import struct
+import subprocess
 import tempfile
 import time
 from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tuple
@@ -87,10 +92,12 @@ IDLE_TIMEOUT_S = 60.0
 # burst); no controller output DISCOVERY_TIMEOUT_S after the plant started is a failure of
 # its own (see VethPair.wait_running for the one cause found).
 DISCOVERY_TIMEOUT_S = 20.0
-# The processes under test get priority over the machine's other load, as a robot's control
-# processes would: a controller stalled for a few tenths of a second leaves the watchdog
-# holding a command meant for one 10 ms period (up to ~90 N·m at start-up) for that long.
-NICENESS = -10
+# The processes under test run real-time (round robin among themselves), as a robot's
+# control processes would: on a shared 2-core machine even at nice −10 they were stalled for
+# 0.1 to 0.3 s at a time, and a stalled controller leaves the watchdog holding a command
+# meant for one 10 ms period (±15 N·m of sign() chatter, ~90 N·m at start-up) that long.
+# The kernel's real-time throttling (95 % of each second) still leaves the rest a share.
+SCHEDULING = (('chrt', '--rr', '10'), ('nice', '-n', '-10'))  # the first this machine allows
 # Start-up: processes, discovery, start-up transient, loaded box. Usually 10 to 40 s; up to
 # ~100 s when the controller answers the plant's very first state and then goes silent for
 # a second or two (with reference_sync exact, ControllerNode._on_odometry replaces a pending
@@ -151,6 +158,18 @@ C_TOPICS = ('/odom', '/reference', '/wheel_torques', '/controller_node/state')
 
 # --- processes -------------------------------------------------------------------------------
 
+@lru_cache(maxsize=1)
+def scheduling() -> Tuple[str, ...]:
+    """The first of SCHEDULING that works here (a container may forbid real-time)."""
+    for prefix in SCHEDULING:
+        try:
+            if subprocess.run([*prefix, 'true'], capture_output=True, timeout=10).returncode == 0:
+                return prefix
+        except (OSError, subprocess.TimeoutExpired):
+            continue
+    return ()
+
+
 class Graph:
     """The five processes of the scenario, their two bags, and the tails of those bags."""
 
@@ -167,7 +186,7 @@ class Graph:
     def _start(self, name: str, side: Side, args: Sequence[str]) -> NamespacedProcess:
         peer = self.pair.controller if side is self.pair.plant else self.pair.plant
         env = ros_env(side, peer, self.folder / 'log' / name)
-        process = NamespacedProcess(name, side, args, env, self.folder, NICENESS)
+        process = NamespacedProcess(name, side, args, env, self.folder, scheduling())
         self.processes.append(process)
         return process
 
@@ -878,5 +897,5 @@ def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_
             f'ran on in sim time while the robot stood (e1 = {rec.state[first, 1]:.3f} m at '
             f'the restore), and the held sign-chattering command moved the robot by up to '
             f'~0.15 m either way during command_timeout_s; v_d = v_r cos e3 + C1 e1 then asks '
-            f'for 0.6 to 2.2 × the paper start-up torque (e1 = 0.04 to 0.27 m seen), by '
+            f'for 0.6 to 3.5 × the paper start-up torque (e1 = 0.01 to 0.27 m seen), by '
             f'chance of the chatter phase at the cut')
