@@ -24,11 +24,13 @@ the path, the plant's veth goes down for
 * the controller, with no odometry for ``odom_timeout_s`` of wall time, sends exactly one
   [0.0, 0.0] command, counts one odometry timeout in ~/state, and restarts its integral from
   zero when odometry returns;
+* the controller's ``~/active`` goes False at that timeout and True when odometry is back,
+  and ``path_node`` holds the reference at rest in between, then goes on from the held pose;
 * with ``brake``, the tracking error (ground_truth and reference joined by stamp) is back
   under 1 cm within the bound set by the kinematic controller's slow cross-track mode
   (``recovery_bound_s``), the run going on until it is;
-* the torque peak after the restore against the run's own start-up peak: reported as an
-  expected failure when above 1.1 × (it is in about half the runs: see that test).
+* after the restore, the peak torque stays within 1.1 × the run's own start-up peak (no
+  spike beyond the normal transient), and the controller's stamps only move forward.
 
 Times: the recorders stamp each message with the wall time it was taken; the plant's sim time
 at a wall instant is read off P's /clock (log time → stamp). The plant steps on a steady timer
@@ -45,7 +47,6 @@ from functools import lru_cache
 import io
 import json
 import math
-import os
 from pathlib import Path
 import struct
 import subprocess
@@ -60,25 +61,22 @@ import numpy as np
 import pytest
 
 from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, Side, VethPair
+from twmr_control.controller_node import NODE_DEFAULTS as CONTROLLER_DEFAULTS
 from twmr_control.controller_node import STATE_FIELDS
 from twmr_control.tracking import tracking_error
 from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
 from twmr_sim.dynamics import inertia_matrix
 from twmr_sim.ros_common import read_odometry, stamp_to_ns
+from twmr_sim.plant_node import WATCHDOG
 from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.scenario import Scenario
 
-# Not yet reliable on a loaded 2-core machine (runs that overlap other work fail their
-# recovery thresholds), so it is opt-in until it is: TWMR_NETWORK_PARTITION=1 make test.
-# Issue 5 stays open for it.
-pytestmark = pytest.mark.skipif(os.environ.get('TWMR_NETWORK_PARTITION') != '1',
-                                reason='opt-in while being stabilised: TWMR_NETWORK_PARTITION=1')
-
 TAG = 'part'
 PAPER = ['--params-file', 'config/paper.yaml']
-COMMAND_TIMEOUT_S = 0.3      # plant watchdog [s of sim time]
-ODOM_TIMEOUT_S = 0.3         # controller [s of wall time]
-BRAKE_TORQUE_NM = 20.0       # plant_node default, passed explicitly
+# The nodes' own defaults: the test shows what a user gets.
+COMMAND_TIMEOUT_S = WATCHDOG.command_timeout_s   # plant watchdog [s of sim time]
+BRAKE_TORQUE_NM = WATCHDOG.brake_torque_nm
+ODOM_TIMEOUT_S = CONTROLLER_DEFAULTS['odom_timeout_s']  # controller [s of wall time]
 CUT_S = 3.0                  # link down at least this long, in wall and in sim time [s]
 # Run on this long after the restore [s of sim time]. With zero the robot has coasted metres
 # off at ~0.7 m/s, and the paper's unlimited-torque law answers with kN·m: the tests need
@@ -98,13 +96,8 @@ DISCOVERY_TIMEOUT_S = 20.0
 # meant for one 10 ms period (±15 N·m of sign() chatter, ~90 N·m at start-up) that long.
 # The kernel's real-time throttling (95 % of each second) still leaves the rest a share.
 SCHEDULING = (('chrt', '--rr', '10'), ('nice', '-n', '-10'))  # the first this machine allows
-# Start-up: processes, discovery, start-up transient, loaded box. Usually 10 to 40 s; up to
-# ~100 s when the controller answers the plant's very first state and then goes silent for
-# a second or two (with reference_sync exact, ControllerNode._on_odometry replaces a pending
-# odometry message and restarts its wait while path_node has no /clock yet): the held
-# 92 N·m start-up command then throws the robot metres off, and the cross-track mode takes
-# ~21 s per e-fold back.
-TRACKING_TIMEOUT_S = 300.0
+# Start-up: processes, discovery, the start-up transient, a loaded box: usually 10 to 40 s.
+TRACKING_TIMEOUT_S = 180.0
 PHASE_TIMEOUT_S = 60.0       # the cut, in sim time, on a loaded box
 START_UP_S = 3.0             # the start-up transient: the first seconds of control
 # "Tracking": the controller's own |(e1, e2)| below this for TRACKING_HOLD_S of stamps,
@@ -153,7 +146,8 @@ RESTART_ROWS = 60            # controller steps after the restore checked for th
 ACTIONS = ('brake', 'zero')
 STATE_INDEX = {name: index for index, name in enumerate(STATE_FIELDS)}
 P_TOPICS = ('/ground_truth', '/joint_states', '/wheel_torques', '/clock')
-C_TOPICS = ('/odom', '/reference', '/wheel_torques', '/controller_node/state')
+C_TOPICS = ('/odom', '/reference', '/wheel_torques', '/controller_node/state',
+            '/controller_node/active')
 
 
 # --- processes -------------------------------------------------------------------------------
@@ -205,8 +199,7 @@ class Graph:
                 self._start('path_node', side,
                             ['-m', 'twmr_control.path_node', '--ros-args', *PAPER]),
                 self._start('controller_node', side, [
-                    '-m', 'twmr_control.controller_node', '--ros-args', *PAPER,
-                    '-p', f'controller_node:odom_timeout_s:={ODOM_TIMEOUT_S}'])]
+                    '-m', 'twmr_control.controller_node', '--ros-args', *PAPER])]
 
     def start_plant_recorder(self) -> List[NamespacedProcess]:
         return [self._recorder('recorder_p', self.pair.plant, self.p_bag, P_TOPICS)]
@@ -216,9 +209,7 @@ class Graph:
         return [self._start('plant_node', self.pair.plant, [
             '-m', 'twmr_sim.plant_node', '--ros-args', *PAPER,
             '-p', 'plant_node:lockstep:=false', '-p', 'plant_node:real_time_factor:=1.0',
-            '-p', f'plant_node:command_timeout_s:={COMMAND_TIMEOUT_S}',
-            '-p', f'plant_node:timeout_action:={self.timeout_action}',
-            '-p', f'plant_node:brake_torque_nm:={BRAKE_TORQUE_NM}'])]
+            '-p', f'plant_node:timeout_action:={self.timeout_action}'])]
 
     def pids(self) -> Dict[str, int]:
         return {process.name: process.process.pid for process in self.processes}
@@ -372,6 +363,10 @@ class Recording:
     p_torque_wall: np.ndarray     # P wheel_torques (as received in P): log time
     p_torque: np.ndarray          #   [τ_r, τ_l] [N·m], (n, 2)
     reference: Poses              # C reference by stamp [ns]
+    reference_wall: np.ndarray    # C reference: log time
+    reference_rows: np.ndarray    #   and (x, y, φ, v, ω), (n, 5)
+    active_wall: np.ndarray       # C controller_node/active: log time
+    active: np.ndarray            #   and the value
     odom_wall: np.ndarray         # C odom: log time
     odom_sim: np.ndarray          #   and stamp
     c_torque_wall: np.ndarray     # C wheel_torques: log time
@@ -407,6 +402,11 @@ class Recording:
             p_torque_wall=wall('p/wheel_torques'),
             p_torque=pairs('p/wheel_torques', lambda m: m.data),
             reference=poses_by_stamp(topics['c/reference']),
+            reference_wall=wall('c/reference'),
+            reference_rows=np.array([read_odometry(m)[1:] for _, m in topics['c/reference']]
+                                    ).reshape(-1, 5),
+            active_wall=wall('c/controller_node/active'),
+            active=np.array([m.data for _, m in topics['c/controller_node/active']], dtype=bool),
             odom_wall=wall('c/odom'),
             odom_sim=np.array([stamp_to_ns(m.header.stamp) * 1e-9 for _, m in topics['c/odom']]),
             c_torque_wall=wall('c/wheel_torques'),
@@ -815,9 +815,9 @@ def test_controller_restarts_its_integral_from_zero_when_odometry_returns(partit
                                   err_msg='the integral did not restart from zero')
     # then I_k = I_k−1 + e_v,k−1 (t_k − t_k−1) over the next RESTART_ROWS steps, for each
     # pair of rows one control period apart (rows are missing where the controller skipped
-    # an odometry message, replaced while pending, or the recorder missed one; and a late
-    # pending one can even be computed after a newer one, a step back in t)
+    # an odometry message, lost or replaced while it waited, or the recorder missed one)
     window = after[:RESTART_ROWS]
+    assert np.all(np.diff(t[after]) > 0), 'the controller stepped back in time'
     period = Scenario.load().control_period_ns * 1e-9
     pairs = [(i, j) for i, j in zip(window[:-1], window[1:])
              if abs(t[j] - t[i] - period) < 1e-6]
@@ -831,6 +831,33 @@ def test_controller_restarts_its_integral_from_zero_when_odometry_returns(partit
     torque = np.abs(rec.c_torque).max(axis=1)
     run.note(integral_before_cut=integral_term[before][-1].tolist(),
              restore_peak_nm=float(torque[rec.c_torque_wall > run.restore_wall].max()))
+
+
+@pytest.mark.parametrize('action', ACTIONS)
+def test_reference_waits_while_the_controller_has_no_odometry(partition_runs, action):
+    """~/active False at the odometry timeout, True after the restore; in between every
+    reference C published is the same pose at rest, and the first moving one after it is
+    within a few periods of travel from that pose (it went on from there, not from where a
+    running trajectory would be, v_r × the outage further on)."""
+    run = partition_runs(action)
+    rec = run.rec
+    changes = [(float(w), bool(a)) for w, a in zip(rec.active_wall, rec.active)]
+    assert [a for _, a in changes] == [True, False, True], f'~/active: {changes}'
+    inactive_wall, active_again_wall = changes[1][0], changes[2][0]
+    assert run.cut_wall < inactive_wall < run.restore_wall < active_again_wall
+    rows, wall = rec.reference_rows, rec.reference_wall
+    held = rows[(wall > inactive_wall + CLOCK_LAG_S) & (wall < active_again_wall)]
+    assert len(held), 'no reference published while the trajectory was held'
+    assert np.all(held == held[0]) and np.all(held[:, 3:] == 0.0), \
+        'the reference moved while the controller had no odometry'
+    after = np.flatnonzero((wall > active_again_wall) & (rows[:, 3] > 0.0))
+    assert len(after), 'the reference never moved again'
+    jump = float(np.hypot(*(rows[after[0], :2] - held[0, :2])))
+    speed = Scenario.load().trajectory.speed
+    period = Scenario.load().control_period_ns * 1e-9
+    run.note(reference_held_s=active_again_wall - inactive_wall, reference_resume_jump_m=jump)
+    assert jump <= speed * 10 * period, \
+        f'the reference resumed {jump * 1e3:.1f} mm from where it was held'
 
 
 def test_tracking_error_recovers_after_the_restore(partition_runs):
@@ -852,7 +879,6 @@ def test_tracking_error_recovers_after_the_restore(partition_runs):
     run.note(error_after_restore_max_m=worst, cross_track_after_fast_m=cross_track,
              recovery_s=recovered - run.restore_sim, recovery_bound_s=bound,
              slow_time_constant_s=slow_time_constant_s())
-    assert worst > TRACKED_M, f'the stopped robot was only {worst * 1e3:.1f} mm off'
     assert recovered - run.restore_sim <= bound, (
         f'tracking error under {TRACKED_M * 1e3:g} mm for good only '
         f'{recovered - run.restore_sim:.2f} s after the restore (bound {bound:.1f} s for '
@@ -862,11 +888,19 @@ def test_tracking_error_recovers_after_the_restore(partition_runs):
 
 def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_runs,
                                                                      paper_start_up_peak_nm):
-    """The peak |τ| after the restore against the run's own start-up peak (the paper's
-    ~92 N·m when the controller's first step is at t = 0).
+    """The peak |τ| after the restore is within PEAK_FACTOR of the run's own start-up peak
+    (the paper's ~92 N·m when the controller's first step is at t = 0).
 
-    Measured, this does not hold in general: see the xfail reason. It is reported as an
-    expected failure when it does not, and must never fail for another reason.
+    What makes it so, each found by this test: the controller reads odometry and a
+    free-running plant reads commands best effort (``ros_common.CONTROL_QOS``). Reliable
+    readers first delivered a second of stale odometry of the braked robot in one burst
+    and held the first commands back behind the lost zero command until Fast DDS's next
+    heartbeat (0.29 s): the controller integrated on a loop that was not closed and asked
+    for 1.4 to 3.5 × the start-up torque. The watchdog holds a command 0.1 s, not 0.5 s (a
+    held sign()-switching command had moved the robot up to 0.15 m). And the trajectory
+    waits while the loop is broken (``TrajectoryClock``): run on, it was v_r × 3 s = 0.15 m
+    ahead at the restore, which the paper's law answers with about the start-up peak,
+    growing with the length of the outage.
     """
     run = partition_runs('brake')
     rec = run.rec
@@ -882,20 +916,15 @@ def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_
     tracking = (rec.c_torque_wall < run.cut_wall) & ~start_up
     restore_peak = float(torque[rec.c_torque_wall > run.restore_wall].max())
     first = np.flatnonzero(rec.state_wall > run.restore_wall)[0]
+    error_at_restore = rec.state[first, [STATE_INDEX['e1'], STATE_INDEX['e2'],
+                                         STATE_INDEX['e3']]]
     run.note(start_up_at_sim_s=float(t[0]), start_up_peak_nm=start_up_peak,
              start_up_source='this run' if first_step else 'paper run (offline)',
              tracking_peak_nm=float(torque[tracking].max()), restore_peak_nm=restore_peak,
              restore_over_start_up=restore_peak / start_up_peak,
              paper_start_up_peak_nm=paper_start_up_peak_nm,
-             error_at_restore_e1_e2_e3=rec.state[first, [STATE_INDEX['e1'], STATE_INDEX['e2'],
-                                                         STATE_INDEX['e3']]].tolist())
-    if restore_peak > PEAK_FACTOR * start_up_peak:
-        pytest.xfail(
-            f'FINDING: peak torque after the restore {restore_peak:.1f} N·m > {PEAK_FACTOR:g} '
-            f'× the start-up peak {start_up_peak:.1f} N·m (paper {paper_start_up_peak_nm:.1f}). '
-            f'The controller restarts cleanly (integral 0, checked above), but the reference '
-            f'ran on in sim time while the robot stood (e1 = {rec.state[first, 1]:.3f} m at '
-            f'the restore), and the held sign-chattering command moved the robot by up to '
-            f'~0.15 m either way during command_timeout_s; v_d = v_r cos e3 + C1 e1 then asks '
-            f'for 0.6 to 3.5 × the paper start-up torque (e1 = 0.01 to 0.27 m seen), by '
-            f'chance of the chatter phase at the cut')
+             error_at_restore_e1_e2_e3=error_at_restore.tolist())
+    assert restore_peak <= PEAK_FACTOR * start_up_peak, (
+        f'peak torque after the restore {restore_peak:.1f} N·m > {PEAK_FACTOR:g} × the '
+        f'start-up peak {start_up_peak:.1f} N·m (paper {paper_start_up_peak_nm:.1f}); error '
+        f'at the restore (e1, e2, e3) = {error_at_restore.round(4).tolist()}')

@@ -24,12 +24,14 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Bool, Float64MultiArray
 
 from twmr_control.controller import ControllerState, control_step
 from twmr_control.controller_node import ControllerNode
 from twmr_control.reference import carry_forward
+from twmr_control.tracking import tracking_error
 from twmr_control.trajectory import ReferencePoint
+from twmr_sim.errors import SimulationError
 from twmr_sim.plant_node import PlantNode
 from twmr_sim.ros_common import fill_odometry, read_odometry
 
@@ -96,6 +98,9 @@ class ControllerDriver(Node):
                                  lambda msg: self.torques.append(tuple(msg.data)), RELIABLE)
         self.create_subscription(Float64MultiArray, 'controller_node/state',
                                  lambda msg: self.states.append(state_of(msg)), RELIABLE)
+        self.active: List[bool] = []
+        self.create_subscription(Bool, 'controller_node/active',
+                                 lambda msg: self.active.append(msg.data), LATCHED)
         self.sent: List[Odometry] = []
 
     def publish_reference(self, t_ns: int, reference: ReferencePoint = REFERENCE) -> None:
@@ -222,13 +227,46 @@ def test_plant_refuses_a_bad_torque_command_and_keeps_waiting(rig, bad):
         f'the plant to refuse {bad} twice ({plant.refused_commands} refused)'))
     spin_for(rig.executor, QUIET_S)
     assert plant.steps == 0 and plant.plant.t_ns == 0  # no step taken
-    assert len(driver.odometry) == 1  # still waiting for the reply to t = 0
+    # still waiting for the reply to t = 0 (the state may have been sent again meanwhile)
+    assert {odometry[0] for odometry in driver.odometry} == {0}
 
     driver.command([0.5, -0.5])  # a valid reply is still taken as the reply to t = 0
-    spin_until(rig.executor, lambda: len(driver.odometry) == 2, 'the next state')
-    assert driver.odometry[1][0] == PERIOD_NS
+    spin_until(rig.executor, lambda: driver.odometry[-1][0] != 0, 'the next state')
+    assert driver.odometry[-1][0] == PERIOD_NS
     assert plant.steps == 1 and plant.refused_commands == 2
     assert plant.plant.applied_torque == (0.5, -0.5)
+
+
+def test_lockstep_plant_sends_its_state_again_while_no_reply_comes(rig):
+    """The controller reads odometry best effort, so a state can be lost; the lockstep
+    plant, which would otherwise wait forever, sends the same odometry again once a second
+    and never advances on its own."""
+    plant = rig.add(PlantNode(context=rig.context))
+    driver = rig.add(PlantDriver(rig.context))
+    spin_until(rig.executor, lambda: len(driver.odometry) >= 3, lambda: (
+        f'the state sent twice more ({len(driver.odometry)} odometry messages so far)'))
+    assert driver.odometry[1:] == driver.odometry[:-1]  # the same stamp and values
+    assert driver.odometry[0][0] == 0 and plant.steps == 0 and plant.resent_odom >= 2
+    assert plant.published_odom == 1 + plant.resent_odom
+
+    driver.command([0.5, -0.5])
+    spin_until(rig.executor, lambda: driver.odometry[-1][0] != 0, 'the next state')
+    assert driver.odometry[-1][0] == PERIOD_NS and plant.steps == 1
+
+
+def test_a_diverging_simulated_plant_stops_with_an_error(rig):
+    """A torque the RK4 cannot follow (1e300 N·m: the state overflows) ends the plant with
+    a SimulationError naming the torque and the parameter that bounds it, not NaN odometry
+    or a math domain error from deep in the integrator."""
+    plant = rig.add(PlantNode(context=rig.context))
+    driver = rig.add(PlantDriver(rig.context))
+    spin_until(rig.executor, lambda: len(driver.odometry) == 1, 'the first state')
+    before = plant.plant.state
+    driver.command([1e300, -1e300])
+    with pytest.raises(SimulationError, match=r'1e\+300.*plant_node\.torque_limit_nm'):
+        spin_until(rig.executor, lambda: False, 'the plant to refuse to go on', timeout_s=10.0)
+    assert plant.plant.state == before and plant.plant.t_ns == 0  # nothing half-integrated
+    assert all(math.isfinite(value) for odometry in driver.odometry for value in odometry)
 
 
 # --- parameters changed at run time ---------------------------------------------------------
@@ -345,6 +383,50 @@ def test_sim_time_makes_auto_sync_wait_for_the_matching_reference(rig, when):
     assert driver.states[-1]['t'] == under_test.stamp(2) * 1e-9
 
 
+def test_exact_sync_under_a_stalled_reference_stream_still_falls_back(rig):
+    """Exact sync with the references stopped, odometry every 50 ms (well under
+    reference_timeout_s = 0.2 s): each new message replaces the one waiting (counted stale)
+    without restarting the wait, so reference_timeout_s after the first began to wait the
+    newest is answered against the latest reference carried forward."""
+    overrides = (LONG_TIMEOUT, Parameter('use_sim_time', value=True),
+                 Parameter('reference_timeout_s', value=0.2))
+    under_test = ControllerUnderTest(rig, overrides=overrides)
+    driver, stamp = under_test.driver, under_test.stamp
+    under_test.step(stamp(1), measured_at(1))  # its reference is there; none after it
+    k = 1
+    while len(driver.states) == 1 and k < 60:  # 3 s of odometry at most
+        k += 1
+        driver.publish_odometry(stamp(k), measured_at(k))
+        spin_for(rig.executor, 0.05)
+    assert len(driver.states) == 2, f'no answer to {k - 1} odometry messages without a reference'
+    answer = driver.states[-1]
+    answered = round((answer['t'] * 1e9 - under_test.t0_ns) / PERIOD_NS)  # t: float seconds
+    assert 2 < answered <= k, f'answered stamp {answered}: not a replacing message'
+    assert answer['dropped_stale'] == answered - 2  # every message it replaced
+    expected = tracking_error(*measured_at(answered)[:3], *carry_forward(
+        REFERENCE, (stamp(answered) - under_test.reference_ns) * 1e-9)[:3])
+    assert [answer['e1'], answer['e2'], answer['e3']] == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):
+    """Exact sync: odometry t2 waits for R(t2); t3 comes with R(t3) and is computed; R(t2)
+    arriving afterwards must not compute t2 (a step back in time, dt < 0 in the integral)."""
+    overrides = (LONG_TIMEOUT, Parameter('use_sim_time', value=True),
+                 Parameter('reference_timeout_s', value=60.0))
+    under_test = ControllerUnderTest(rig, overrides=overrides)
+    driver, stamp = under_test.driver, under_test.stamp
+    under_test.step(stamp(1), measured_at(1))
+    driver.publish_odometry(stamp(2), measured_at(2))
+    spin_for(rig.executor, QUIET_S)
+    assert len(driver.states) == 1  # t2 waits
+    driver.publish_reference(stamp(3), carry_forward(REFERENCE, 0.02))
+    under_test.step(stamp(3), measured_at(3))
+    driver.publish_reference(stamp(2), carry_forward(REFERENCE, 0.01))
+    spin_for(rig.executor, QUIET_S)
+    assert [state['t'] for state in driver.states] == [stamp(1) * 1e-9, stamp(3) * 1e-9]
+    assert under_test.controller.dropped_stale == 1
+
+
 # --- odometry timeout -----------------------------------------------------------------------
 
 def test_odometry_timeout_sends_one_zero_command_then_restarts_the_integral(rig):
@@ -370,3 +452,6 @@ def test_odometry_timeout_sends_one_zero_command_then_restarts_the_integral(rig)
     assert all(map(math.isfinite, driver.torques[-1]))
     again = under_test.step(stamp(201), measured_at(201))
     assert again['s1'] != again['e_v1'] and again['odom_timeouts'] == 1
+    # ~/active: True from the first step, False at the timeout, True once odometry is back
+    spin_until(executor, lambda: len(driver.active) >= 3, lambda: f'~/active {driver.active}')
+    assert driver.active == [True, False, True]

@@ -63,6 +63,7 @@ def test_run_folder_holds_outputs_and_a_rosbag2_bag(recorded_run: Path) -> None:
                   '/controller_node/state', '/reference'):
         assert listed[topic] == STEPS, topic  # one message per control period, none lost
     assert listed['/path'] == 1
+    assert listed['/controller_node/active'] == 1  # True at the first step, never False
 
 
 def test_two_independent_readers_agree_with_the_metadata(recorded_run: Path) -> None:

@@ -255,7 +255,8 @@ def test_silent_controller_times_out_in_the_runner():
     result = run_offline(scenario)
     faults = result.metrics()['faults']
     assert faults['controller_steps'] == 0 and faults['odometry_published'] == 0
-    assert faults['command_timeout_periods'] == scenario.steps - 50  # 0.5 s = 50 periods
+    periods = round(scenario.watchdog.command_timeout_s * 1e9 / scenario.control_period_ns)
+    assert faults['command_timeout_periods'] == scenario.steps - periods
     assert np.isnan(result.column('s1')).all()
     assert (result.column('tau_r') == 0.0).all()  # at rest: the brake has nothing to do
 

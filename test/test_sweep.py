@@ -19,7 +19,7 @@ import yaml
 
 from twmr_sim.batch import OnlineMetrics, run_batch, simulate_chunk
 from twmr_sim.cli import main
-from twmr_sim.errors import ConfigFileError, ParameterError, TwmrError
+from twmr_sim.errors import ConfigFileError, ParameterError, SimulationError, TwmrError
 from twmr_sim.metrics import compute_metrics
 from twmr_sim.runner import run_offline
 from twmr_sim.scenario import Scenario
@@ -165,7 +165,7 @@ def test_chunk_size_does_not_change_results(plant_path):
 def test_unstable_variant_genuinely_diverges(plant_path):
     scenario = Scenario.load(overrides=[f'controller_node.gains.Q={UNSTABLE_Q}'],
                              duration_s=SHORT)
-    with pytest.raises((ValueError, OverflowError)):  # math.cos(inf) in the single run
+    with pytest.raises(SimulationError, match='plant_node.torque_limit_nm'):  # single run
         run_offline(scenario)
     (outcome,) = simulate_chunk([scenario])
     assert not outcome.ok and outcome.metrics is None

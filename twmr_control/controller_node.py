@@ -9,16 +9,27 @@ Topics (relative names, so namespaces and remaps work):
         /effort_controller/commands to drive a ros2_control JointGroupEffortController
     ~/state (std_msgs/Float64MultiArray, out)  the step's internals; ``layout.dim[0].label``
         names the fields (STATE_FIELDS), so the message describes itself
+    ~/active (std_msgs/Bool, out, transient local)  True from the first step computed, False
+        on an odometry timeout, True again when odometry is back (``path_node`` holds the
+        trajectory meanwhile)
 Service: ~/reset (std_srvs/Trigger) clears the integral state.
 
 One computation per odometry message, with the reference valid at its stamp: the one with
 the same stamp when it exists (lockstep simulation), else the latest reference carried
 forward to the stamp along its own (v_r, ω_r). With ``reference_sync: exact`` (``auto`` under
-sim time) an odometry message waits for its reference up to ``reference_timeout_s``.
-Odometry that is non-finite or not newer than the last is dropped, counted in ~/state and
-warned about (throttled). No odometry for ``odom_timeout_s`` (steady clock) → one zero-torque
-command and a warning; the integral is frozen, and restarts from zero when odometry returns,
-so S starts at e_v again with no jump from a stale integral.
+sim time) an odometry message waits for its reference up to ``reference_timeout_s``; one
+message waits at a time, and a newer one replaces it (the older is dropped as stale) without
+restarting the wait. Stamps only move forward: odometry that is non-finite or not newer than
+the last one computed is dropped, counted in ~/state and warned about (throttled).
+No odometry for ``odom_timeout_s`` (steady clock) → one zero-torque command and a warning; the
+integral is frozen, and restarts from zero when odometry returns, so S starts at e_v again
+with no jump from a stale integral.
+
+``odom`` is read best effort (``ros_common.CONTROL_QOS``): after a network outage a reliable
+reader would first get the writer's backlog (up to a second of the robot standing still) and
+compute on it in one burst, winding the integral up on a loop that was not closed. A lost
+sample is one step fewer (the integral's step is the time between the stamps computed); a
+lockstep plant re-sends a state that got no answer.
 """
 from __future__ import annotations
 
@@ -28,7 +39,7 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from twmr_control.controller import (ControllerConfig,
@@ -37,7 +48,7 @@ from twmr_control.controller import (ControllerConfig,
 from twmr_control.reference import ReferenceBuffer
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.errors import ParameterError, TwmrError
-from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, LATCHED_QOS,
+from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, LATCHED_QOS, CONTROL_QOS,
                                  packaged_defaults, ParamInfo, read_odometry, refuse, run_node,
                                  STREAM_QOS, TwmrNode)
 from twmr_sim.validation import choice, positive
@@ -87,11 +98,12 @@ class ControllerNode(TwmrNode):
         self.state = ControllerState()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        reliable, latched = STREAM_QOS, LATCHED_QOS
-        self._torque_pub = self.publisher(Float64MultiArray, 'wheel_torques', reliable)
-        self._state_pub = self.publisher(Float64MultiArray, '~/state', reliable)
-        self.subscription(Odometry, 'odom', self._on_odometry, reliable)
-        self.subscription(Odometry, 'reference', self._on_reference, latched)
+        self._torque_pub = self.publisher(Float64MultiArray, 'wheel_torques', STREAM_QOS)
+        self._state_pub = self.publisher(Float64MultiArray, '~/state', STREAM_QOS)
+        self._active_pub = self.publisher(Bool, '~/active', LATCHED_QOS)
+        self._active = False
+        self.subscription(Odometry, 'odom', self._on_odometry, CONTROL_QOS)
+        self.subscription(Odometry, 'reference', self._on_reference, LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self._check_timeouts, clock=self._steady)
@@ -107,6 +119,7 @@ class ControllerNode(TwmrNode):
         self._timed_out = False
         self.published_torques = 0
         self.published_states = 0
+        self.published_active = 0
         self.dropped_nonfinite = 0
         self.dropped_stale = 0
         self.odom_timeouts = 0
@@ -179,10 +192,7 @@ class ControllerNode(TwmrNode):
                                     f'{t_ns * 1e-9:.3f} s ({self.dropped_nonfinite} so far)')
             return
         if self._last_stamp_ns is not None and t_ns <= self._last_stamp_ns:
-            self.dropped_stale += 1
-            self._warn('stale', f'dropped odometry stamped {t_ns * 1e-9:.3f} s, not newer '
-                                f'than {self._last_stamp_ns * 1e-9:.3f} s '
-                                f'({self.dropped_stale} so far)')
+            self._drop_stale(t_ns, f'not newer than {self._last_stamp_ns * 1e-9:.3f} s')
             return
         self._last_odom_wall = time.monotonic()
         if self._timed_out:
@@ -190,20 +200,52 @@ class ControllerNode(TwmrNode):
             self.state.reset()
             self.get_logger().info('odometry is back: integral restarted from zero')
         if self._exact and not self._references.has(t_ns):
-            self._pending = (odometry, time.monotonic())  # wait for the matching reference
+            self._wait_for_reference(odometry)
             return
         self._compute(odometry)
 
+    def _wait_for_reference(self, odometry: Tuple[int, float, float, float, float, float]
+                            ) -> None:
+        """Make ``odometry`` the one message waiting for its reference. Of it and a message
+        already waiting the older is dropped as stale, and the wait goes on from when it
+        began, so that under a stalled reference stream the ``reference_timeout_s``
+        fallback still fires instead of restarting with every odometry message."""
+        since = time.monotonic()
+        if self._pending is not None:
+            waiting, since = self._pending
+            if waiting[0] == odometry[0]:
+                return  # the same message again (a lockstep plant re-sends): wait on
+            if waiting[0] > odometry[0]:
+                self._drop_stale(odometry[0], f'not newer than {waiting[0] * 1e-9:.3f} s, '
+                                              'which waits for its reference')
+                return
+            self._drop_stale(waiting[0], 'replaced while waiting for its reference')
+        self._pending = (odometry, since)
+
+    def _drop_stale(self, t_ns: int, why: str) -> None:
+        self.dropped_stale += 1
+        self._warn('stale', f'dropped odometry stamped {t_ns * 1e-9:.3f} s: {why} '
+                            f'({self.dropped_stale} so far)')
+
     def _compute(self, odometry: Tuple[int, float, float, float, float, float]) -> None:
         t_ns, x, y, phi, v, omega = odometry
+        if self._last_stamp_ns is not None and t_ns <= self._last_stamp_ns:
+            # a message that waited while a newer one was computed: never a step back in t
+            self._drop_stale(t_ns, f'older than {self._last_stamp_ns * 1e-9:.3f} s, computed '
+                                   'while it waited')
+            return
         reference = self._references.at(t_ns, self._max_gap_ns)
         if reference is None:
-            self._pending = (odometry, time.monotonic())
+            self._wait_for_reference(odometry)
             self._warn('noref', f'no reference within {self._max_gap_ns * 1e-9:g} s of the '
                                 f'odometry stamp {t_ns * 1e-9:.3f} s; waiting (if references '
                                 'do arrive, their clock differs from the odometry\'s)')
             return
         self._last_stamp_ns = t_ns
+        if self._pending is not None and self._pending[0][0] <= t_ns:
+            self._drop_stale(self._pending[0][0], f'older than {t_ns * 1e-9:.3f} s, computed '
+                                                  'while it waited')
+            self._pending = None
         t = t_ns * 1e-9
         output = control_step(self.state, self.config, t, x, y, phi, v, omega, *reference)
         tau_r, tau_l = output.tau_r, output.tau_l
@@ -222,6 +264,8 @@ class ControllerNode(TwmrNode):
                                 float(self.odom_timeouts)]
         self._state_pub.publish(self._state_msg)
         self.published_states += 1
+        if not self._active:
+            self._set_active(True)
         for listener in self.output_listeners:
             listener(t_ns, odometry[1:], reference, output)
 
@@ -241,8 +285,14 @@ class ControllerNode(TwmrNode):
             self._torque_msg.data = [0.0, 0.0]
             self._torque_pub.publish(self._torque_msg)
             self.published_torques += 1
+            self._set_active(False)
             self.get_logger().warning(
                 f'no odometry for {self._odom_timeout_s:g} s: sent zero torque, integral frozen')
+
+    def _set_active(self, active: bool) -> None:
+        self._active = active
+        self._active_pub.publish(Bool(data=active))
+        self.published_active += 1
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self.state.reset()

@@ -6,6 +6,12 @@ Topics:
     path (nav_msgs/Path, transient local)   the whole path once, for RViz / Foxglove
     reference (nav_msgs/Odometry, transient local, depth 10)
         R = (x_r, y_r, φ_r) in ``frame_id`` and (v_r, ω_r) in the twist, stamped
+    controller_node/active (std_msgs/Bool, in, transient local)   the controller's status
+
+With ``hold_on_controller_timeout`` (default): when the controller reports False (it has
+had no odometry for its odometry timeout) the trajectory's time stops and R waits where it
+is, at rest; on True the trajectory goes on from there (``TrajectoryClock``), so after an
+outage the robot is not asked to catch up v_r times its length.
 
 ``reference`` is published at the control period on the node's clock, and once at start.
 Under sim time the trajectory's t = 0 is sim time 0, and the node publishes from its own
@@ -25,14 +31,16 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool
 
 from twmr_control.trajectory import Trajectory, trajectory_from_parameters
+from twmr_control.trajectory_clock import at_rest, TrajectoryClock
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.plant import period_ns
 from twmr_sim.ros_common import (declare_all, fill_odometry, LATCHED_QOS, packaged_defaults,
                                  ParamInfo, run_node, TwmrNode, yaw_to_quaternion)
 
-NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05}
+NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05, 'hold_on_controller_timeout': True}
 PARAMETERS = {
     'control_rate_hz': ParamInfo('reference publishing rate [Hz]', 1.0, 10000.0, read_only=True),
     'robot.*': ParamInfo('robot parameter (unused here)', read_only=True),
@@ -43,6 +51,9 @@ PARAMETERS = {
     'frame_id': ParamInfo('frame of the reference and the path', read_only=True),
     'path_spacing_m': ParamInfo('spacing of the poses in nav_msgs/Path [m]', 1e-4, 100.0,
                                 read_only=True),
+    'hold_on_controller_timeout': ParamInfo('hold the trajectory while the controller reports '
+                                            'no odometry (controller_node/active)',
+                                            read_only=True),
 }
 
 
@@ -64,7 +75,10 @@ class PathNode(TwmrNode):
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
         path_pub.publish(self._path_message(float(flat['path_spacing_m'])))
         sim_time = bool(self.get_parameter('use_sim_time').value)
-        self._origin_ns = 0 if sim_time else self.get_clock().now().nanoseconds
+        self.clock = TrajectoryClock(0 if sim_time else self.get_clock().now().nanoseconds)
+        if flat['hold_on_controller_timeout']:
+            self.subscription(Bool, 'controller_node/active', self._on_controller_active,
+                              LATCHED_QOS)
         self._msg = Odometry()
         self._msg.header.frame_id = self._frame
         self._msg.child_frame_id = 'reference'
@@ -95,15 +109,30 @@ class PathNode(TwmrNode):
 
     def _on_clock_jump(self, jump: Any) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        if self._last_ns is None or now_ns >= self._last_ns + self._period_ns \
-                or now_ns < self._last_ns:  # a clock jump back (a bag looping) restarts
+        if self._last_ns is not None and now_ns < self._last_ns:
+            self.clock.reset()  # a clock jump back (a bag looping) restarts the trajectory
+            self.publish_reference(now_ns)
+        elif self._last_ns is None or now_ns >= self._last_ns + self._period_ns:
             self.publish_reference(now_ns)
 
+    def _on_controller_active(self, msg: Bool) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if not msg.data and not self.clock.held:
+            self.clock.hold(now_ns)
+            self.get_logger().warning(
+                f'the controller has no odometry: trajectory held at '
+                f'{self.clock.time_ns(now_ns) * 1e-9:.3f} s, the reference waits at rest')
+        elif msg.data and self.clock.held:
+            held_ns = self.clock.resume(now_ns)
+            self.get_logger().info(f'the controller is back: trajectory resumed after '
+                                   f'{held_ns * 1e-9:.3f} s on hold')
+
     def publish_reference(self, now_ns: int) -> None:
-        """Publish R at clock time ``now_ns`` [ns]."""
+        """Publish R at clock time ``now_ns`` [ns] (at rest while the trajectory is held)."""
         self._last_ns = now_ns
-        t_ns = now_ns - self._origin_ns
-        reference = self.trajectory.sample(t_ns * 1e-9)
+        reference = self.trajectory.sample(self.clock.time_ns(now_ns) * 1e-9)
+        if self.clock.held:
+            reference = at_rest(reference)
         fill_odometry(self._msg, now_ns, *reference)
         self._reference_pub.publish(self._msg)
         self.published += 1

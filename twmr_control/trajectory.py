@@ -138,7 +138,7 @@ def _advance(x: float, y: float, phi: float, curvature: float,
 
 
 PATH_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'robot.*', 'start.*', 'speed_mps',
-                   'segments', 'frame_id', 'path_spacing_m')
+                   'segments', 'frame_id', 'path_spacing_m', 'hold_on_controller_timeout')
 
 
 def trajectory_from_parameters(flat: Mapping[str, Any]) -> Trajectory:

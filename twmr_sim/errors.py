@@ -18,3 +18,7 @@ class ConfigFileError(TwmrError):
 
 class BagError(TwmrError):
     """A bag cannot be opened, is incomplete, or lacks what the caller needs."""
+
+
+class SimulationError(TwmrError):
+    """The simulated plant cannot go on: its state left the finite numbers."""

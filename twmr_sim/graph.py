@@ -40,6 +40,7 @@ from twmr_sim.runner import RunResult
 from twmr_sim.scenario import Scenario
 
 STALL_TIMEOUT_S = 30.0
+ODOM_TIMEOUT_OFF_S = 3600.0  # the controller's odometry timeout in lockstep (its maximum)
 
 
 def _overrides(scenario: Scenario, node: str, extra: Dict[str, Any]) -> List[Parameter]:
@@ -92,8 +93,11 @@ class InProcessGraph:
         self.plant = PlantNode(parameter_overrides=_overrides(
             scenario, 'plant_node', {**sim, 'lockstep': True, 'duration_s': duration}), **common)
         self.path = PathNode(parameter_overrides=_overrides(scenario, 'path_node', sim), **common)
+        # Lockstep time moves only when the controller answers, so no odometry can be late;
+        # a stall of the machine must not end in an odometry timeout and change the run.
         self.controller = ControllerNode(parameter_overrides=_overrides(
-            scenario, 'controller_node', sim), **common)
+            scenario, 'controller_node', {**sim, 'odom_timeout_s': ODOM_TIMEOUT_OFF_S}),
+            **common)
         self.nodes: List[Node] = [self.plant, self.path, self.controller]
         self.kind = executor
         if executor == 'events':
@@ -115,6 +119,26 @@ class InProcessGraph:
             raise TwmrError('recorder: not matched with the publishers of '
                             + ', '.join(recorder.missing_topics() or self.recorded_topics())
                             + f' after {STALL_TIMEOUT_S:g} s')
+        # The latched path and first reference were published before the recorder existed:
+        # it gets them from the writers' history, which keeps only the last 10, so it must
+        # have them before the plant starts and the reference stream pushes them out.
+        self._wait_until_recorded(recorder, 'before the start')
+
+    def _wait_until_recorded(self, recorder: Any, when: str) -> None:
+        """Spin until the recorder holds every message the nodes have published."""
+        expected = {self.controller.resolve_topic_name(name): count
+                    for name, count in self.expected_counts().items()}
+        deadline = time.monotonic() + STALL_TIMEOUT_S
+        while True:
+            received = recorder.received_counts()
+            short = {name: (received.get(name, 0), count) for name, count in expected.items()
+                     if received.get(name, 0) < count}
+            if not short:
+                return
+            if time.monotonic() > deadline:
+                raise TwmrError(f'recorder: messages missing {when}: ' + ', '.join(
+                    f'{name} {got}/{count}' for name, (got, count) in short.items()))
+            self.executor.spin_once(timeout_sec=0.05)
 
     def recorded_topics(self) -> List[str]:
         return [self.plant.resolve_topic_name(name) for name in self.expected_counts()]
@@ -125,23 +149,12 @@ class InProcessGraph:
         return {'/clock': states, 'odom': self.plant.published_odom, 'ground_truth': states,
                 'joint_states': states, 'reference': self.path.published, 'path': 1,
                 'wheel_torques': self.controller.published_torques,
-                'controller_node/state': self.controller.published_states}
+                'controller_node/state': self.controller.published_states,
+                'controller_node/active': self.controller.published_active}
 
     def drain(self, recorder: Any) -> None:
         """Spin until the recorder holds every message the nodes published, then close it."""
-        expected = {self.controller.resolve_topic_name(name): count
-                    for name, count in self.expected_counts().items()}
-        deadline = time.monotonic() + STALL_TIMEOUT_S
-        while True:
-            received = recorder.received_counts()
-            short = {name: (received.get(name, 0), count) for name, count in expected.items()
-                     if received.get(name, 0) < count}
-            if not short:
-                break
-            if time.monotonic() > deadline:
-                raise TwmrError('recorder: messages missing after the run: ' + ', '.join(
-                    f'{name} {got}/{count}' for name, (got, count) in short.items()))
-            self.executor.spin_once(timeout_sec=0.05)
+        self._wait_until_recorded(recorder, 'after the run')
         recorder.close()
 
     def run(self) -> float:

@@ -21,7 +21,7 @@ from typing import Any, Mapping, Optional, Tuple
 from twmr_sim.array_math import SCALAR
 from twmr_sim.disturbance import Disturbance, KINDS
 from twmr_sim.dynamics import inertia_entries, Mat2, PlantCoefficients, State
-from twmr_sim.errors import ParameterError
+from twmr_sim.errors import ParameterError, SimulationError
 from twmr_sim.pose import Pose2D
 from twmr_sim.parameters import check_known, subtree
 from twmr_sim.robot import RobotParameters
@@ -242,10 +242,28 @@ class Plant:
             raise ParameterError(f'plant: a hold of {duration_ns} ns is not a whole number of '
                                  f'{step} ns steps (control period vs plant_node.rate_hz)')
         self.applied_torque = self.limit(tau_r, tau_l)
-        self.state = integrate_hold(self.state, *self.applied_torque, self.t, step * 1e-9,
-                                    substeps, self.coefficients, self.config.disturbance)
-        self.t_ns += duration_ns
+        self._integrate(*self.applied_torque, step, substeps)
         return self.state
+
+    def _integrate(self, tau_r: float, tau_l: float, step_ns: int, substeps: int) -> None:
+        """``integrate_hold`` from the current state and time; refuses a state that is no
+        longer finite (huge torques make RK4 overflow, and cos(±inf) fails) with an error
+        that says when and under which torque, instead of carrying NaN on."""
+        try:
+            state = integrate_hold(self.state, tau_r, tau_l, self.t, step_ns * 1e-9, substeps,
+                                   self.coefficients, self.config.disturbance)
+        except (ValueError, OverflowError):
+            state = (math.nan,)
+        if not all(map(math.isfinite, state)):
+            raise SimulationError(
+                f'plant: the state left the finite numbers between t = {self.t:.3f} s and '
+                f'{self.t + step_ns * substeps * 1e-9:.3f} s under wheel torques '
+                f'[{tau_r:.6g}, {tau_l:.6g}] N·m (from the state '
+                f'[{", ".join(f"{value:.6g}" for value in self.state)}]); torques '
+                f'this large are beyond the simulation: bound them with '
+                f'plant_node.torque_limit_nm')
+        self.state = state
+        self.t_ns += step_ns * substeps
 
     @property
     def brake_gain(self) -> float:
@@ -302,14 +320,11 @@ class Plant:
                                  f'{step} ns steps (plant_node.rate_hz)')
         if action == 'zero' or substeps == 0:
             return self.advance(0.0, 0.0, duration_ns)
-        h = step * 1e-9
         sum_r = sum_l = 0.0
         for _ in range(substeps):
             tau_r, tau_l = self.timeout_torque(action, brake_torque_nm)
             sum_r, sum_l = sum_r + tau_r, sum_l + tau_l
-            self.state = integrate_hold(self.state, tau_r, tau_l, self.t, h, 1,
-                                        self.coefficients, self.config.disturbance)
-            self.t_ns += step
+            self._integrate(tau_r, tau_l, step, 1)
         self.applied_torque = (sum_r / substeps, sum_l / substeps)
         return self.state
 
@@ -323,12 +338,16 @@ class WatchdogConfig:
 
     Attributes:
         command_timeout_s: how long [s] the last command is held; 0 = forever (no watchdog).
-            Rounded up to whole plant steps.
+            Rounded up to whole plant steps. The default, 0.1 s = ten periods of the paper's
+            100 Hz controller, bounds what one held command does: the paper's sign()
+            switching leaves ±15 N·m in a tracking command, which held for T spins the
+            wheels up by about τ T / μ (μ = 0.50 and 2.14 kg·m², the eigenvalues of M̄):
+            ~3 rad/s and ~1 cm of travel at T = 0.1 s, but ~6 rad/s and ~0.15 m at 0.5 s.
         timeout_action: ``brake`` (default) or ``zero`` torque after the timeout.
         brake_torque_nm: largest braking torque per wheel [N·m] (``brake``).
     """
 
-    command_timeout_s: float = 0.5
+    command_timeout_s: float = 0.1
     timeout_action: str = 'brake'
     brake_torque_nm: float = 20.0
 
@@ -340,12 +359,15 @@ class WatchdogConfig:
 
 def watchdog_config_from_parameters(flat: Mapping[str, Any]) -> WatchdogConfig:
     """WatchdogConfig from the plant node's parameters (absent = the defaults)."""
+    default = WatchdogConfig()
     return WatchdogConfig(
         command_timeout_s=non_negative('plant_node.command_timeout_s',
-                                       flat.get('command_timeout_s', 0.5)),
-        timeout_action=choice('plant_node.timeout_action', flat.get('timeout_action', 'brake'),
+                                       flat.get('command_timeout_s', default.command_timeout_s)),
+        timeout_action=choice('plant_node.timeout_action',
+                              flat.get('timeout_action', default.timeout_action),
                               TIMEOUT_ACTIONS),
-        brake_torque_nm=positive('plant_node.brake_torque_nm', flat.get('brake_torque_nm', 20.0)),
+        brake_torque_nm=positive('plant_node.brake_torque_nm',
+                                 flat.get('brake_torque_nm', default.brake_torque_nm)),
     )
 
 

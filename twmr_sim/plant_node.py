@@ -15,11 +15,13 @@ Topics (relative names):
 Lockstep (default): publish the state at t_k, wait for exactly one torque reply, integrate to
 t_(k+1), repeat — deterministic and as fast as the graph allows. It starts once ``odom`` has
 a subscriber and ``wheel_torques`` a publisher, never advances on its own, and says so once a
-second while it waits. When no odometry goes out at t_k (dropped, or not yet old enough for
-the latency) no reply can come, so it advances at once. Free-running: steps on a steady timer
-at ``real_time_factor``. In both modes the motor driver's ``CommandWatchdog`` holds the last
-command for ``command_timeout_s`` of sim time, then applies ``timeout_action`` (``brake``
-to standstill with at most ``brake_torque_nm``, or ``zero``).
+second while it waits, sending the state's odometry again (the controller reads it best
+effort). When no odometry goes out at t_k (dropped, or not yet old enough for the latency) no
+reply can come, so it advances at once. Free-running: steps on a steady timer at
+``real_time_factor`` and reads ``wheel_torques`` best effort (``ros_common.CONTROL_QOS``): a
+motor driver applies the newest command, never a late one. In both modes the motor driver's
+``CommandWatchdog`` holds the last command for ``command_timeout_s`` of sim time, then applies
+``timeout_action`` (``brake`` to standstill with at most ``brake_torque_nm``, or ``zero``).
 """
 from __future__ import annotations
 
@@ -37,14 +39,16 @@ from twmr_sim.dynamics import State
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.odometry import OdometryChannel, odometry_faults_from_parameters
 from twmr_sim.plant import (CommandWatchdog, Plant, period_ns, plant_config_from_parameters,
-                            watchdog_config_from_parameters)
-from twmr_sim.ros_common import (declare_all, fill_odometry, ns_to_stamp, packaged_defaults,
-                                 ParamInfo, run_node, STREAM_QOS, TwmrNode)
+                            watchdog_config_from_parameters, WatchdogConfig)
+from twmr_sim.ros_common import (declare_all, fill_odometry, CONTROL_QOS, ns_to_stamp,
+                                 packaged_defaults, ParamInfo, run_node, STREAM_QOS, TwmrNode)
 from twmr_sim.validation import non_negative, positive
 
+WATCHDOG = WatchdogConfig()
 NODE_DEFAULTS: Dict[str, Any] = {
-    'lockstep': True, 'real_time_factor': 1.0, 'command_timeout_s': 0.5,
-    'timeout_action': 'brake', 'brake_torque_nm': 20.0, 'odom_noise.position_m': 0.0,
+    'lockstep': True, 'real_time_factor': 1.0, 'command_timeout_s': WATCHDOG.command_timeout_s,
+    'timeout_action': WATCHDOG.timeout_action, 'brake_torque_nm': WATCHDOG.brake_torque_nm,
+    'odom_noise.position_m': 0.0,
     'odom_noise.heading_rad': 0.0, 'odom_noise.wheel_speed_rad_s': 0.0,
     'odom_latency_s': 0.0, 'odom_dropout': 0.0, 'seed': 0, 'frame_id': 'odom',
     'child_frame_id': 'base_link', 'duration_s': 0.0,
@@ -115,8 +119,12 @@ class PlantNode(TwmrNode):
         self._odom_pub = self.publisher(Odometry, 'odom', reliable)
         self._truth_pub = self.publisher(Odometry, 'ground_truth', reliable)
         self._joints_pub = self.publisher(JointState, 'joint_states', reliable)
+        # lockstep: every reply matters (and none can be stale: the plant waits for it);
+        # free-running: the motor driver applies the newest command, never one held back
+        # behind a lost one (ros_common.CONTROL_QOS)
         self._torque_sub = self.subscription(Float64MultiArray, 'wheel_torques',
-                                             self._on_torque, reliable)
+                                             self._on_torque,
+                                             reliable if self._lockstep else CONTROL_QOS)
         self._clock_msg = ClockMsg()
         self._odom_msg = Odometry()
         self._truth_msg = Odometry()
@@ -130,6 +138,7 @@ class PlantNode(TwmrNode):
         self.steps = 0
         self.published = 0       # states on /clock, ground_truth and joint_states
         self.published_odom = 0  # odometry messages (fewer with dropout or latency)
+        self.resent_odom = 0     # lockstep: states re-sent for want of a reply
         self.done = False        # duration_s reached and its last step reported
         self._waiting_since: Optional[float] = None
         self._started = False
@@ -218,8 +227,15 @@ class PlantNode(TwmrNode):
                 f'({self.count_publishers(self._torque_sub.topic_name)} now)')
         elif self._waiting_since is not None and \
                 time.monotonic() - self._waiting_since >= WAIT_REPORT_S:
+            # the controller reads odometry best effort (ros_common.CONTROL_QOS): the state
+            # may have been lost, so it goes out again, same stamp (a controller that has
+            # it already ignores it)
+            self._odom_pub.publish(self._odom_msg)
+            self.published_odom += 1
+            self.resent_odom += 1
             self.get_logger().info(f'lockstep: waiting for the wheel_torques reply to '
-                                   f't = {self.plant.t:.3f} s; not advancing')
+                                   f't = {self.plant.t:.3f} s; not advancing; odometry '
+                                   f're-sent ({self.resent_odom} so far)')
 
     # ------------------------------------------------------------ commands
     def _valid_command(self, msg: Float64MultiArray) -> Optional[Tuple[float, float]]:

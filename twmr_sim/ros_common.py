@@ -40,6 +40,16 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# What a control loop reads from a stream that also has other readers: best effort, so never
+# a retransmission (compatible with the reliable writers above, whose recorders still get
+# every message). For a loop an old sample is worse than none: a reliable reader holds every
+# newer sample behind a lost one until the writer's next heartbeat (0.29 s measured after a
+# network cut; Fast DDS's period is 3 s) and then delivers the writer's backlog in one burst
+# (a second of a robot that has stood still). A short queue still takes samples that arrive
+# together (network jitter) one by one. A lost sample is covered by the timeouts: the
+# controller's odometry timeout and the motor driver's command watchdog.
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 class TwmrNode(Node):
@@ -237,7 +247,8 @@ class StopFlag:
 
 def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
     """init → build node → spin → clean shutdown; exit 0 on SIGINT/SIGTERM, 1 on bad
-    arguments or parameters (one line on stderr, no traceback).
+    arguments or parameters, or a ``TwmrError`` while spinning (one line on stderr, no
+    traceback).
 
     SIGINT and SIGTERM only set a flag (rclpy's own handler, chained after it, wakes the
     executor and shuts the context down), so no KeyboardInterrupt lands in the middle of a
@@ -266,6 +277,9 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
                 executor.spin_once()
         finally:
             executor.shutdown()
+    except TwmrError as exc:  # e.g. a simulated plant whose state left the finite numbers
+        print(f'error: {exc}', file=sys.stderr)
+        return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

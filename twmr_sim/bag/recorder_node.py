@@ -79,6 +79,7 @@ DEFAULT_TOPICS = (
     'path',
     'wheel_torques',
     'controller_node/state',
+    'controller_node/active',
     '/clock',
     '/parameter_events',
     '/rosout',
