@@ -4,10 +4,11 @@
 from __future__ import annotations
 
 import time
-from typing import Any, Callable, Dict
+from typing import Any, Callable, Dict, Sequence
 
 import pytest
 from rclpy.executors import Executor
+from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from twmr_control.controller_node import STATE_FIELDS
@@ -30,6 +31,15 @@ def spin_for(executor: Executor, seconds: float) -> None:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=0.02)
+
+
+def shut_down(executor: Executor, nodes: Sequence[Node]) -> None:
+    """Shut the executor down, then destroy the nodes, newest first (even if it fails)."""
+    try:
+        executor.shutdown()
+    finally:
+        for node in reversed(nodes):
+            node.destroy_node()
 
 
 def state_of(msg: Float64MultiArray) -> Dict[str, float]:

@@ -26,7 +26,7 @@ from twmr_control.controller_node import ControllerNode
 from twmr_control.tracking import tracking_error
 from twmr_sim.ros_common import fill_odometry
 
-from ros_helpers import spin_for, spin_until, state_of
+from ros_helpers import shut_down, spin_for, spin_until, state_of
 
 QUIET_S = 0.3  # after draining: nothing more may arrive in this time
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -116,11 +116,7 @@ class Graph:
         return self.driver.states[-1]
 
     def close(self) -> None:
-        try:
-            self.executor.shutdown()
-        finally:
-            for node in reversed(self.nodes):
-                node.destroy_node()
+        shut_down(self.executor, self.nodes)
 
 
 @pytest.fixture

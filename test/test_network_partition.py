@@ -67,7 +67,9 @@ from twmr_control.tracking import tracking_error
 from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
 from twmr_sim.dynamics import inertia_matrix
 from twmr_sim.ros_common import read_odometry, stamp_to_ns
+from twmr_sim.parameters import load_parameters
 from twmr_sim.plant_node import WATCHDOG
+from twmr_sim.report import replay
 from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.scenario import Scenario
 
@@ -858,6 +860,24 @@ def test_reference_waits_while_the_controller_has_no_odometry(partition_runs, ac
     run.note(reference_held_s=active_again_wall - inactive_wall, reference_resume_jump_m=jump)
     assert jump <= speed * 10 * period, \
         f'the reference resumed {jump * 1e3:.1f} mm from where it was held'
+
+
+@pytest.mark.parametrize('action', ACTIONS)
+def test_replay_reproduces_every_torque_across_the_outage(partition_runs, action):
+    """C's bag through ``twmr replay-check``'s replay: the torques the controller computed,
+    across the outage, the integral's restart and the steps on a held or carried reference,
+    from the recorded odometry, bit for bit; at least every step from the restart on (the
+    recorder may have joined the odometry stream after the controller's first steps)."""
+    run = partition_runs(action)
+    replayed = list(replay(run.folder / 'bag_c', load_parameters()))
+    differ = [(t_ns, ours, theirs) for t_ns, ours, theirs in replayed if ours != theirs]
+    assert not differ, f'{len(differ)} of {len(replayed)} torques differ, the first {differ[0]}'
+    t = run.rec.state[:, STATE_INDEX['t']]
+    restarted = {round(stamp * 1e9) for stamp in t[run.rec.state_wall > run.restore_wall]}
+    missing = sorted(restarted - {t_ns for t_ns, _, _ in replayed})
+    run.note(replayed_steps=len(replayed), computed_steps=len(t))
+    assert not missing, (f'{len(missing)} steps after the restore not replayed, the first at '
+                         f't = {missing[0] * 1e-9:.2f} s')
 
 
 def test_tracking_error_recovers_after_the_restore(partition_runs):

@@ -35,7 +35,7 @@ from twmr_sim.errors import SimulationError
 from twmr_sim.plant_node import PlantNode
 from twmr_sim.ros_common import fill_odometry, read_odometry
 
-from ros_helpers import spin_for, spin_until, state_of
+from ros_helpers import shut_down, spin_for, spin_until, state_of
 
 QUIET_S = 0.3  # a message that was going to come would have come by then
 PERIOD_NS = 10_000_000
@@ -71,11 +71,7 @@ class Rig:
         return node
 
     def close(self) -> None:
-        try:
-            self.executor.shutdown()
-        finally:
-            for node in reversed(self.nodes):
-                node.destroy_node()
+        shut_down(self.executor, self.nodes)
 
 
 @pytest.fixture
@@ -237,23 +233,6 @@ def test_plant_refuses_a_bad_torque_command_and_keeps_waiting(rig, bad):
     assert plant.plant.applied_torque == (0.5, -0.5)
 
 
-def test_lockstep_plant_sends_its_state_again_while_no_reply_comes(rig):
-    """The controller reads odometry best effort, so a state can be lost; the lockstep
-    plant, which would otherwise wait forever, sends the same odometry again once a second
-    and never advances on its own."""
-    plant = rig.add(PlantNode(context=rig.context))
-    driver = rig.add(PlantDriver(rig.context))
-    spin_until(rig.executor, lambda: len(driver.odometry) >= 3, lambda: (
-        f'the state sent twice more ({len(driver.odometry)} odometry messages so far)'))
-    assert driver.odometry[1:] == driver.odometry[:-1]  # the same stamp and values
-    assert driver.odometry[0][0] == 0 and plant.steps == 0 and plant.resent_odom >= 2
-    assert plant.published_odom == 1 + plant.resent_odom
-
-    driver.command([0.5, -0.5])
-    spin_until(rig.executor, lambda: driver.odometry[-1][0] != 0, 'the next state')
-    assert driver.odometry[-1][0] == PERIOD_NS and plant.steps == 1
-
-
 def test_a_diverging_simulated_plant_stops_with_an_error(rig):
     """A torque the RK4 cannot follow (1e300 N·m: the state overflows) ends the plant with
     a SimulationError naming the torque and the parameter that bounds it, not NaN odometry
@@ -406,6 +385,24 @@ def test_exact_sync_under_a_stalled_reference_stream_still_falls_back(rig):
     expected = tracking_error(*measured_at(answered)[:3], *carry_forward(
         REFERENCE, (stamp(answered) - under_test.reference_ns) * 1e-9)[:3])
     assert [answer['e1'], answer['e2'], answer['e3']] == pytest.approx(expected, abs=1e-12)
+
+
+def test_odometry_waiting_at_an_odometry_timeout_is_never_computed(rig):
+    """Exact sync, reference_timeout_s (1 s) above odom_timeout_s (0.3 s): a message still
+    waiting for its reference when odometry times out is dropped, so its reference arriving
+    afterwards computes nothing: no torque after the zero command, ~/active stays False."""
+    overrides = (Parameter('odom_timeout_s', value=0.3), Parameter('use_sim_time', value=True),
+                 Parameter('reference_timeout_s', value=1.0))
+    under_test = ControllerUnderTest(rig, overrides=overrides)
+    driver, stamp, controller = under_test.driver, under_test.stamp, under_test.controller
+    under_test.step(stamp(1), measured_at(1))
+    driver.publish_odometry(stamp(2), measured_at(2))  # no reference of its stamp
+    spin_until(rig.executor, lambda: controller.odom_timeouts == 1, 'the odometry timeout')
+    driver.publish_reference(stamp(2), carry_forward(REFERENCE, 0.01))
+    spin_for(rig.executor, 1.5)  # past reference_timeout_s too
+    assert driver.torques[1:] == [(0.0, 0.0)]
+    assert len(driver.states) == 1 and controller.dropped_stale == 1
+    assert driver.active == [True, False]
 
 
 def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):

@@ -23,7 +23,7 @@ from twmr_control.path_node import PathNode
 from twmr_control.trajectory_clock import TrajectoryClock
 from twmr_sim.ros_common import read_odometry
 
-from ros_helpers import spin_until
+from ros_helpers import shut_down, spin_until
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -67,9 +67,7 @@ def graph(ros_context):
     spin_until(executor, lambda: listener.active_pub.get_subscription_count() >= 1
                and len(listener.references) >= 1, 'path_node and the listener to match')
     yield executor, listener, path
-    executor.shutdown()
-    path.destroy_node()
-    listener.destroy_node()
+    shut_down(executor, [listener, path])
 
 
 def wait_for_more(executor: Any, listener: Listener, count: int) -> List[Tuple[float, ...]]:

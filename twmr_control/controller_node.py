@@ -7,8 +7,9 @@ Topics (relative names, so namespaces and remaps work):
     reference (nav_msgs/Odometry, in)     the reference point R and (v_r, ω_r); transient local
     wheel_torques (std_msgs/Float64MultiArray, out)   [τ_right, τ_left] [N·m]; remap to
         /effort_controller/commands to drive a ros2_control JointGroupEffortController
-    ~/state (std_msgs/Float64MultiArray, out)  the step's internals; ``layout.dim[0].label``
-        names the fields (STATE_FIELDS), so the message describes itself
+    ~/state (std_msgs/Float64MultiArray, out)  the step's internals, with the reference R it
+        used; ``layout.dim[0].label`` names the fields (STATE_FIELDS), so the message
+        describes itself
     ~/active (std_msgs/Bool, out, transient local)  True from the first step computed, False
         on an odometry timeout, True again when odometry is back (``path_node`` holds the
         trajectory meanwhile)
@@ -25,11 +26,14 @@ No odometry for ``odom_timeout_s`` (steady clock) → one zero-torque command an
 integral is frozen, and restarts from zero when odometry returns, so S starts at e_v again
 with no jump from a stale integral.
 
-``odom`` is read best effort (``ros_common.CONTROL_QOS``): after a network outage a reliable
-reader would first get the writer's backlog (up to a second of the robot standing still) and
-compute on it in one burst, winding the integral up on a loop that was not closed. A lost
-sample is one step fewer (the integral's step is the time between the stamps computed); a
-lockstep plant re-sends a state that got no answer.
+``odom``'s QoS follows the sync: with ``exact`` (a lockstep plant, which waits for the answer to
+every state) reliable, so no state goes unanswered, and after an outage the writer's backlog
+collapses into the one message waiting for its reference; with ``extrapolate`` (wall time, a
+real robot) best effort (``ros_common.CONTROL_QOS``), because a reliable reader would first get
+the backlog (up to a second of the robot standing still) and compute on it in one burst,
+winding the integral up on a loop that was not closed. A lost sample is one step fewer (the
+integral's step is the time between the stamps computed). A live change of the sync
+subscribes again.
 """
 from __future__ import annotations
 
@@ -48,14 +52,14 @@ from twmr_control.controller import (ControllerConfig,
 from twmr_control.reference import ReferenceBuffer
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.errors import ParameterError, TwmrError
-from twmr_sim.ros_common import (ACCEPT, current_values, declare_all, LATCHED_QOS, CONTROL_QOS,
+from twmr_sim.ros_common import (ACCEPT, CONTROL_QOS, current_values, declare_all, LATCHED_QOS,
                                  packaged_defaults, ParamInfo, read_odometry, refuse, run_node,
                                  STREAM_QOS, TwmrNode)
 from twmr_sim.validation import choice, positive
 
 STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
-                'tau_r', 'tau_l', 'saturated', 'dropped_nonfinite', 'dropped_stale',
-                'odom_timeouts')
+                'tau_r', 'tau_l', 'x_r', 'y_r', 'phi_r', 'v_r', 'omega_r', 'saturated',
+                'dropped_nonfinite', 'dropped_stale', 'odom_timeouts')
 REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
 NODE_DEFAULTS: Dict[str, Any] = {'odom_timeout_s': 0.5, 'reference_sync': 'auto',
                                  'reference_timeout_s': 0.2, 'reference_max_gap_s': 10.0}
@@ -92,6 +96,7 @@ class ControllerNode(TwmrNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('controller_node', **kwargs)
+        self._odom_sub: Any = None
         defaults = packaged_defaults('controller_node', NODE_DEFAULTS)
         self._names = list(defaults)
         self._apply(declare_all(self, defaults, PARAMETERS))
@@ -102,7 +107,7 @@ class ControllerNode(TwmrNode):
         self._state_pub = self.publisher(Float64MultiArray, '~/state', STREAM_QOS)
         self._active_pub = self.publisher(Bool, '~/active', LATCHED_QOS)
         self._active = False
-        self.subscription(Odometry, 'odom', self._on_odometry, CONTROL_QOS)
+        self._subscribe_odometry()
         self.subscription(Odometry, 'reference', self._on_reference, LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -163,7 +168,17 @@ class ControllerNode(TwmrNode):
         except ParameterError as exc:
             return refuse(str(exc))
         self._apply(flat)
+        self._subscribe_odometry()
         return ACCEPT
+
+    def _subscribe_odometry(self) -> None:
+        """``odom`` with the QoS of the sync (module docstring), again when that changed."""
+        qos = STREAM_QOS if self._exact else CONTROL_QOS
+        if self._odom_sub is not None:
+            if self._odom_sub.qos_profile == qos:
+                return
+            self.destroy_subscription(self._odom_sub)
+        self._odom_sub = self.subscription(Odometry, 'odom', self._on_odometry, qos)
 
     # ------------------------------------------------------------ callbacks
     def _warn(self, key: str, text: str) -> None:
@@ -229,11 +244,6 @@ class ControllerNode(TwmrNode):
 
     def _compute(self, odometry: Tuple[int, float, float, float, float, float]) -> None:
         t_ns, x, y, phi, v, omega = odometry
-        if self._last_stamp_ns is not None and t_ns <= self._last_stamp_ns:
-            # a message that waited while a newer one was computed: never a step back in t
-            self._drop_stale(t_ns, f'older than {self._last_stamp_ns * 1e-9:.3f} s, computed '
-                                   'while it waited')
-            return
         reference = self._references.at(t_ns, self._max_gap_ns)
         if reference is None:
             self._wait_for_reference(odometry)
@@ -243,6 +253,7 @@ class ControllerNode(TwmrNode):
             return
         self._last_stamp_ns = t_ns
         if self._pending is not None and self._pending[0][0] <= t_ns:
+            # older than the one computed: never computed after it (no step back in t)
             self._drop_stale(self._pending[0][0], f'older than {t_ns * 1e-9:.3f} s, computed '
                                                   'while it waited')
             self._pending = None
@@ -259,7 +270,7 @@ class ControllerNode(TwmrNode):
         self.published_torques += 1
         self._state_msg.data = [t, output.e1, output.e2, output.e3, output.v_d, output.omega_d,
                                 output.e_v1, output.e_v2, output.s1, output.s2, output.u1,
-                                output.u2, tau_r, tau_l, float(output.saturated),
+                                output.u2, tau_r, tau_l, *reference, float(output.saturated),
                                 float(self.dropped_nonfinite), float(self.dropped_stale),
                                 float(self.odom_timeouts)]
         self._state_pub.publish(self._state_msg)
@@ -271,6 +282,20 @@ class ControllerNode(TwmrNode):
 
     def _check_timeouts(self) -> None:
         now = time.monotonic()
+        if (self._last_odom_wall is not None and not self._timed_out
+                and now - self._last_odom_wall > self._odom_timeout_s):
+            self._timed_out = True
+            self.odom_timeouts += 1
+            if self._pending is not None:  # from before the stop: never computed after it
+                self._drop_stale(self._pending[0][0], 'still waiting at the odometry timeout')
+                self._pending = None
+            self._torque_msg.data = [0.0, 0.0]
+            self._torque_pub.publish(self._torque_msg)
+            self.published_torques += 1
+            if self._active:
+                self._set_active(False)
+            self.get_logger().warning(
+                f'no odometry for {self._odom_timeout_s:g} s: sent zero torque, integral frozen')
         if self._pending is not None and now - self._pending[1] > self._reference_timeout_s \
                 and self._references.latest is not None:
             odometry, _ = self._pending
@@ -278,16 +303,6 @@ class ControllerNode(TwmrNode):
             self._warn('refwait', 'no reference with the odometry stamp; carried the latest '
                                   'forward')
             self._compute(odometry)
-        if (self._last_odom_wall is not None and not self._timed_out
-                and now - self._last_odom_wall > self._odom_timeout_s):
-            self._timed_out = True
-            self.odom_timeouts += 1
-            self._torque_msg.data = [0.0, 0.0]
-            self._torque_pub.publish(self._torque_msg)
-            self.published_torques += 1
-            self._set_active(False)
-            self.get_logger().warning(
-                f'no odometry for {self._odom_timeout_s:g} s: sent zero torque, integral frozen')
 
     def _set_active(self, active: bool) -> None:
         self._active = active

@@ -110,7 +110,11 @@ class PathNode(TwmrNode):
     def _on_clock_jump(self, jump: Any) -> None:
         now_ns = self.get_clock().now().nanoseconds
         if self._last_ns is not None and now_ns < self._last_ns:
-            self.clock.reset()  # a clock jump back (a bag looping) restarts the trajectory
+            # a clock jump back (a bag looping) restarts the trajectory, still held if it was
+            held = self.clock.held
+            self.clock.reset()
+            if held:
+                self.clock.hold(now_ns)
             self.publish_reference(now_ns)
         elif self._last_ns is None or now_ns >= self._last_ns + self._period_ns:
             self.publish_reference(now_ns)

@@ -249,21 +249,23 @@ class Plant:
         """``integrate_hold`` from the current state and time; refuses a state that is no
         longer finite (huge torques make RK4 overflow, and cos(±inf) fails) with an error
         that says when and under which torque, instead of carrying NaN on."""
+        duration_s = step_ns * substeps * 1e-9
         try:
             state = integrate_hold(self.state, tau_r, tau_l, self.t, step_ns * 1e-9, substeps,
                                    self.coefficients, self.config.disturbance)
-        except (ValueError, OverflowError):
-            state = (math.nan,)
+        except (ValueError, OverflowError) as exc:  # math.cos(±inf) is a ValueError
+            raise self._diverged(tau_r, tau_l, duration_s) from exc
         if not all(map(math.isfinite, state)):
-            raise SimulationError(
-                f'plant: the state left the finite numbers between t = {self.t:.3f} s and '
-                f'{self.t + step_ns * substeps * 1e-9:.3f} s under wheel torques '
-                f'[{tau_r:.6g}, {tau_l:.6g}] N·m (from the state '
-                f'[{", ".join(f"{value:.6g}" for value in self.state)}]); torques '
-                f'this large are beyond the simulation: bound them with '
-                f'plant_node.torque_limit_nm')
+            raise self._diverged(tau_r, tau_l, duration_s)
         self.state = state
         self.t_ns += step_ns * substeps
+
+    def _diverged(self, tau_r: float, tau_l: float, duration_s: float) -> SimulationError:
+        return SimulationError(
+            f'plant: the state left the finite numbers between t = {self.t:.3f} s and '
+            f'{self.t + duration_s:.3f} s under wheel torques [{tau_r:.6g}, {tau_l:.6g}] N·m '
+            f'(from the state [{", ".join(f"{value:.6g}" for value in self.state)}]); torques '
+            f'this large are beyond the simulation: bound them with plant_node.torque_limit_nm')
 
     @property
     def brake_gain(self) -> float:
@@ -340,9 +342,11 @@ class WatchdogConfig:
         command_timeout_s: how long [s] the last command is held; 0 = forever (no watchdog).
             Rounded up to whole plant steps. The default, 0.1 s = ten periods of the paper's
             100 Hz controller, bounds what one held command does: the paper's sign()
-            switching leaves ±15 N·m in a tracking command, which held for T spins the
-            wheels up by about τ T / μ (μ = 0.50 and 2.14 kg·m², the eigenvalues of M̄):
-            ~3 rad/s and ~1 cm of travel at T = 0.1 s, but ~6 rad/s and ~0.15 m at 0.5 s.
+            switching leaves ±15 N·m in a tracking command, which held for T changes the
+            wheel speeds by M̄⁻¹ τ T (M̄'s eigenvalues 0.50 and 2.14 kg·m²) and the travel by
+            half that times T. Measured in the network-partition test, the held command
+            (15.5, −4.7) N·m took a wheel from ~0.3 to 0.93 rad/s in 0.1 s, and to 4.1 rad/s
+            in 0.3 s; at the former default, 0.5 s, the robot had moved up to 0.15 m.
         timeout_action: ``brake`` (default) or ``zero`` torque after the timeout.
         brake_torque_nm: largest braking torque per wheel [N·m] (``brake``).
     """
@@ -355,6 +359,18 @@ class WatchdogConfig:
         non_negative('plant_node.command_timeout_s', self.command_timeout_s)
         choice('plant_node.timeout_action', self.timeout_action, TIMEOUT_ACTIONS)
         positive('plant_node.brake_torque_nm', self.brake_torque_nm)
+
+
+def check_command_timeout(config: WatchdogConfig, control_period_ns: int) -> None:
+    """A timeout shorter than the control period would expire between two commands of a
+    healthy controller: refused, naming the parameter (its default is set in seconds, so
+    below 1 / command_timeout_s Hz it must be set)."""
+    if 0.0 < config.command_timeout_s * NS_PER_S < control_period_ns:
+        raise ParameterError(
+            f'plant_node.command_timeout_s: expected 0 (off) or at least one control period '
+            f'({control_period_ns * 1e-9:g} s), got {config.command_timeout_s:g} (default '
+            f'{WatchdogConfig().command_timeout_s:g} s: set it for a control rate below '
+            f'{1.0 / WatchdogConfig().command_timeout_s:g} Hz)')
 
 
 def watchdog_config_from_parameters(flat: Mapping[str, Any]) -> WatchdogConfig:

@@ -15,9 +15,8 @@ Topics (relative names):
 Lockstep (default): publish the state at t_k, wait for exactly one torque reply, integrate to
 t_(k+1), repeat — deterministic and as fast as the graph allows. It starts once ``odom`` has
 a subscriber and ``wheel_torques`` a publisher, never advances on its own, and says so once a
-second while it waits, sending the state's odometry again (the controller reads it best
-effort). When no odometry goes out at t_k (dropped, or not yet old enough for the latency) no
-reply can come, so it advances at once. Free-running: steps on a steady timer at
+second while it waits. When no odometry goes out at t_k (dropped, or not yet old enough for
+the latency) no reply can come, so it advances at once. Free-running: steps on a steady timer at
 ``real_time_factor`` and reads ``wheel_torques`` best effort (``ros_common.CONTROL_QOS``): a
 motor driver applies the newest command, never a late one. In both modes the motor driver's
 ``CommandWatchdog`` holds the last command for ``command_timeout_s`` of sim time, then applies
@@ -38,9 +37,10 @@ from std_msgs.msg import Float64MultiArray
 from twmr_sim.dynamics import State
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.odometry import OdometryChannel, odometry_faults_from_parameters
-from twmr_sim.plant import (CommandWatchdog, Plant, period_ns, plant_config_from_parameters,
-                            watchdog_config_from_parameters, WatchdogConfig)
-from twmr_sim.ros_common import (declare_all, fill_odometry, CONTROL_QOS, ns_to_stamp,
+from twmr_sim.plant import (check_command_timeout, CommandWatchdog, Plant, period_ns,
+                            plant_config_from_parameters, watchdog_config_from_parameters,
+                            WatchdogConfig)
+from twmr_sim.ros_common import (CONTROL_QOS, declare_all, fill_odometry, ns_to_stamp,
                                  packaged_defaults, ParamInfo, run_node, STREAM_QOS, TwmrNode)
 from twmr_sim.validation import non_negative, positive
 
@@ -105,7 +105,9 @@ class PlantNode(TwmrNode):
             if self._period_ns % self.plant.config.step_ns:
                 raise ParameterError('plant_node.control_rate_hz: the control period must be '
                                      'a whole number of plant steps (rate_hz)')
-            self.watchdog = CommandWatchdog(self.plant, watchdog_config_from_parameters(flat))
+            watchdog = watchdog_config_from_parameters(flat)
+            check_command_timeout(watchdog, self._period_ns)
+            self.watchdog = CommandWatchdog(self.plant, watchdog)
             self.channel = OdometryChannel(odometry_faults_from_parameters(flat),
                                            self._period_ns, self.plant.config.robot)
             self._lockstep = bool(flat['lockstep'])
@@ -138,7 +140,6 @@ class PlantNode(TwmrNode):
         self.steps = 0
         self.published = 0       # states on /clock, ground_truth and joint_states
         self.published_odom = 0  # odometry messages (fewer with dropout or latency)
-        self.resent_odom = 0     # lockstep: states re-sent for want of a reply
         self.done = False        # duration_s reached and its last step reported
         self._waiting_since: Optional[float] = None
         self._started = False
@@ -227,15 +228,8 @@ class PlantNode(TwmrNode):
                 f'({self.count_publishers(self._torque_sub.topic_name)} now)')
         elif self._waiting_since is not None and \
                 time.monotonic() - self._waiting_since >= WAIT_REPORT_S:
-            # the controller reads odometry best effort (ros_common.CONTROL_QOS): the state
-            # may have been lost, so it goes out again, same stamp (a controller that has
-            # it already ignores it)
-            self._odom_pub.publish(self._odom_msg)
-            self.published_odom += 1
-            self.resent_odom += 1
             self.get_logger().info(f'lockstep: waiting for the wheel_torques reply to '
-                                   f't = {self.plant.t:.3f} s; not advancing; odometry '
-                                   f're-sent ({self.resent_odom} so far)')
+                                   f't = {self.plant.t:.3f} s; not advancing')
 
     # ------------------------------------------------------------ commands
     def _valid_command(self, msg: Float64MultiArray) -> Optional[Tuple[float, float]]:

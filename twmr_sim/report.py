@@ -25,6 +25,7 @@ from twmr_sim.metrics import compute_metrics
 from twmr_sim.outputs import staged_output, write_metrics, write_timeseries
 
 STATE_TOPIC = 'controller_node/state'
+REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R used
 PAPER_START_S = 6.0  # Fig. 4 and Fig. 6 show the first seconds
 
 
@@ -282,9 +283,20 @@ def _replay_parameters(args: argparse.Namespace) -> Any:
 
 def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
         Tuple[int, Tuple[float, float], Optional[Tuple[float, float]]]]:
-    """Feed the recorded ``odom`` and ``reference`` to a fresh controller, with the node's
-    own rules (non-finite or non-newer odometry dropped; reference by stamp or carried
-    forward); yield ``(stamp ns, replayed torque, recorded torque or None)``."""
+    """Feed the recorded odometry to a fresh controller; yield ``(stamp ns, replayed torque,
+    recorded torque or None)``.
+
+    With the controller's ``~/state`` in the bag, the replay follows it: the stamps it
+    computed, in its order, each with the odometry of that stamp from ``odom`` and the
+    reference the controller used (``x_r`` … ``omega_r``: the one of the same stamp, or the
+    latest carried to it). The integral is known only from a step where it was zero
+    (S = e_v: the controller's first step, or its restart after an odometry timeout), so the
+    replay starts there, and after a step whose odometry the recorder missed it waits for
+    the next one. So a run whose controller lost, dropped or waited on odometry (a
+    free-running plant, a real robot, an outage), or a recorder that joined late, replays bit
+    for bit. Without ``~/state`` (or from an older one without the reference), the node's
+    rules are applied to ``odom`` and ``reference`` as recorded: non-finite or non-newer
+    odometry dropped, reference by stamp or carried forward."""
     from twmr_control.controller import (ControllerState, control_step,
                                          controller_config_from_parameters)
     from twmr_control.reference import ReferenceBuffer
@@ -301,12 +313,36 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
                                              _topic(namespace, 'reference')])
     state_topic = reader.resolve_topic(_topic(namespace, STATE_TOPIC))
     recorded: Dict[int, Tuple[float, float]] = {}
+    steps: List[Tuple[int, ReferencePoint, bool]] = []  # stamp, R used, integral zero
     if state_topic is not None:
         for _, msg in reader.deserialized([state_topic]):
             row = dict(zip(_state_fields(msg), msg.data))
             if 'tau_r' in row:
-                recorded[round(row['t'] * 1e9)] = (row['tau_r'], row['tau_l'])
+                t_ns = round(row['t'] * 1e9)
+                recorded[t_ns] = (row['tau_r'], row['tau_l'])
+                if 'x_r' in row:
+                    steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
+                                  row['s1'] == row['e_v1'] and row['s2'] == row['e_v2']))
     state = ControllerState()
+    if steps:
+        measured: Dict[int, Tuple[float, ...]] = {}
+        for _, msg in reader.deserialized([odom]):
+            t_ns, values = _odometry(msg)
+            if all(map(math.isfinite, values)):
+                measured.setdefault(t_ns, values)
+        known = False  # whether our integral is the controller's
+        for t_ns, used, integral_zero in steps:
+            if integral_zero:
+                state.reset()
+                known = True
+            values = measured.get(t_ns)
+            if values is None:  # the recorder missed it: unknown until the next restart
+                known = False
+            if not known:
+                continue
+            out = control_step(state, config, t_ns * 1e-9, *values, *used)
+            yield t_ns, (out.tau_r, out.tau_l), recorded[t_ns]
+        return
     buffer = ReferenceBuffer()
     pending: Optional[Tuple[int, Tuple[float, ...]]] = None
     last: Optional[int] = None

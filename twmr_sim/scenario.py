@@ -18,8 +18,8 @@ from twmr_sim.errors import ParameterError
 from twmr_sim.odometry import odometry_faults_from_parameters, OdometryFaults
 from twmr_sim.parameters import (apply_overrides, default_config_dir, Flat, load_parameters,
                                  merge_files, node_parameters, paper_config_path)
-from twmr_sim.plant import (period_ns, plant_config_from_parameters, PlantConfig,
-                            watchdog_config_from_parameters, WatchdogConfig)
+from twmr_sim.plant import (check_command_timeout, period_ns, plant_config_from_parameters,
+                            PlantConfig, watchdog_config_from_parameters, WatchdogConfig)
 from twmr_sim.validation import positive
 
 
@@ -93,11 +93,7 @@ class Scenario:
                 'control_rate_hz: plant and controller must share one control period that is '
                 f'a whole number of plant steps (plant_node.rate_hz = {plant.rate_hz:g})')
         watchdog = watchdog_config_from_parameters(plant_flat)
-        if 0.0 < watchdog.command_timeout_s * 1e9 < period:
-            # a shorter timeout would expire between two commands of a healthy controller
-            raise ParameterError(
-                f'plant_node.command_timeout_s: expected 0 (off) or at least one control '
-                f'period ({period * 1e-9:g} s), got {watchdog.command_timeout_s:g}')
+        check_command_timeout(watchdog, period)
         duration = trajectory.duration if duration_s is None else positive(
             '--duration', duration_s)
         return cls(plant, controller, trajectory, period, duration, files,
