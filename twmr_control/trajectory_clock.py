@@ -8,7 +8,8 @@ a 3 s network cut 0.15 m, three times the paper's start-up error, and the kinema
 (Eq. 18, v_d = v_r cos e3 + C1 e1) asks for C1 · 0.15 = 1.5 m/s to catch up. Holding the
 trajectory instead (the reference waits where it was, at rest) makes the restart as gentle
 as the stop was: the error is what the robot moved while its last command was held and
-braked, about a centimetre.
+braked (1.7 cm in the network-partition test), plus, on wall time, what the reference ran
+before the hold began (v_r · the controller's odometry timeout).
 
 Times in integer nanoseconds, like the stamps.
 """

@@ -40,14 +40,16 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# What a control loop reads from a stream that also has other readers: best effort, so never
-# a retransmission (compatible with the reliable writers above, whose recorders still get
-# every message). For a loop an old sample is worse than none: a reliable reader holds every
-# newer sample behind a lost one until the writer's next heartbeat (0.29 s measured after a
-# network cut; Fast DDS's period is 3 s) and then delivers the writer's backlog in one burst
-# (a second of a robot that has stood still). A short queue still takes samples that arrive
-# together (network jitter) one by one. A lost sample is covered by the timeouts: the
-# controller's odometry timeout and the motor driver's command watchdog.
+# What a control loop reads where no message has to be answered (a free-running plant's
+# commands, a wall-time controller's odometry; a lockstep loop reads reliably, as the plant
+# waits for the answer to every state), from a stream that also has other readers: best
+# effort, so never a retransmission (compatible with the reliable writers above, whose
+# recorders still get every message). For a loop an old sample is worse than none: a
+# reliable reader holds every newer sample behind a lost one until the writer's next
+# heartbeat (0.29 s measured after a network cut; Fast DDS's period is 3 s) and then delivers
+# the writer's backlog in one burst (a second of a robot that has stood still). A short queue
+# still takes samples that arrive together (network jitter) one by one. A lost sample is
+# covered by the timeouts: the controller's odometry timeout, the motor driver's watchdog.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.BEST_EFFORT)
 
