@@ -229,7 +229,7 @@ class ControllerNode(TwmrNode):
         if self._pending is not None:
             waiting, since = self._pending
             if waiting[0] == odometry[0]:
-                return  # the same message again (a lockstep plant re-sends): wait on
+                return  # the same message again (a duplicate): it waits on
             if waiting[0] > odometry[0]:
                 self._drop_stale(odometry[0], f'not newer than {waiting[0] * 1e-9:.3f} s, '
                                               'which waits for its reference')
