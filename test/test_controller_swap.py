@@ -24,6 +24,9 @@ from std_srvs.srv import Trigger
 
 from twmr_control.controller_node import ControllerNode
 from twmr_control.tracking import tracking_error
+from twmr_sim.bag.recorder_node import RecorderNode
+from twmr_sim.parameters import load_parameters
+from twmr_sim.report import replay
 from twmr_sim.ros_common import fill_odometry
 
 from ros_helpers import shut_down, spin_for, spin_until, state_of
@@ -212,6 +215,41 @@ def test_remapped_torques_go_to_the_effort_controller(graph_factory):
     spin_for(graph.executor, QUIET_S)
     assert len(driver.torques) == 5 and all(map(math.isfinite, driver.torques[-1]))
     assert on_default == []
+
+
+def test_a_recorded_wall_time_run_replays_bit_for_bit(graph_factory, ros_context, tmp_path):
+    """Wall-clock stamps (~1.8e9 s: a float t in ~/state is off by up to ~240 ns there) and
+    odometry in the bag that the controller never computed (a late message with an old
+    stamp and other values): the replay follows ~/state's exact stamps and the reference
+    each step used, and reproduces every torque."""
+    origin_ns = time.time_ns()
+    graph = graph_factory(controller_kwargs=dict(
+        parameter_overrides=[Parameter('odom_timeout_s', value=30.0)]))
+    controller, driver = graph.controller, graph.driver
+    recorder = RecorderNode(topics=['/odom', '/reference', '/controller_node/state'],
+                            output=tmp_path / 'bag', context=ros_context)
+    graph.nodes.append(recorder)
+    graph.executor.add_node(recorder)
+    assert recorder.wait_until_ready(graph.executor, timeout_sec=30.0)
+    rng = random.Random(3)
+    stamps: List[int] = []
+    stamp_ns = origin_ns
+    for k in range(40):
+        stamp_ns += rng.randint(9_000_000, 11_000_000)
+        driver.publish_reference(stamp_ns, reference_at(stamp_ns, origin_ns))
+        graph.step(stamp_ns, robot_near(reference_at(stamp_ns, origin_ns)))
+        stamps.append(stamp_ns)
+        if k == 20:  # late, and not what the controller computed at that stamp
+            driver.publish_odometry(stamps[10], robot_near(reference_at(stamp_ns, origin_ns)))
+            spin_until(graph.executor, lambda: controller.dropped_stale == 1, 'the late one')
+    spin_until(graph.executor, lambda: recorder.received_counts().get(
+        '/controller_node/state', 0) >= len(stamps), 'the recorder to catch up')
+    recorder.close()
+    assert recorder.received_counts()['/odom'] == len(stamps) + 1
+    replayed = list(replay(tmp_path / 'bag', load_parameters()))
+    assert [t_ns for t_ns, _, _ in replayed] == stamps
+    assert [ours for _, ours, _ in replayed] == [theirs for _, _, theirs in replayed]
+    assert [theirs for _, _, theirs in replayed] == driver.torques
 
 
 def test_reset_service_clears_the_integral(graph_factory):

@@ -424,6 +424,31 @@ def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):
     assert under_test.controller.dropped_stale == 1
 
 
+def test_a_live_odom_qos_change_subscribes_again_and_keeps_what_waits(rig):
+    """``odom_qos``: auto is best effort on wall time (extrapolate) and reliable under exact
+    sync; a live change makes a new reader first and takes what waits in the old one, so a
+    message published just before the change is still answered."""
+    under_test = ControllerUnderTest(rig)
+    controller, driver, stamp = under_test.controller, under_test.driver, under_test.stamp
+    reliability = lambda: controller._odom_sub.qos_profile.reliability  # noqa: E731
+    assert reliability() == ReliabilityPolicy.BEST_EFFORT
+    under_test.step(stamp(1), measured_at(1))
+
+    driver.publish_odometry(stamp(2), measured_at(2))  # waits in the best-effort reader
+    (result,) = controller.set_parameters([Parameter('odom_qos', value='reliable')])
+    assert result.successful, result.reason
+    assert reliability() == ReliabilityPolicy.RELIABLE
+    spin_until(rig.executor, lambda: len(driver.states) == 2, 'the answer to odometry 2')
+    under_test.step(stamp(3), measured_at(3))  # through the new reader
+    (result,) = controller.set_parameters([Parameter('odom_qos', value='auto')])
+    assert result.successful and reliability() == ReliabilityPolicy.BEST_EFFORT
+    (result,) = controller.set_parameters([Parameter('odom_qos', value='fast')])
+    assert not result.successful and 'odom_qos' in result.reason
+    under_test.step(stamp(4), measured_at(4))
+    assert [state['t'] for state in driver.states] == [stamp(k) * 1e-9 for k in (1, 2, 3, 4)]
+    assert controller.dropped_stale == 0
+
+
 # --- odometry timeout -----------------------------------------------------------------------
 
 def test_odometry_timeout_sends_one_zero_command_then_restarts_the_integral(rig):

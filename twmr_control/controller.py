@@ -119,7 +119,7 @@ CONTROLLER_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'robot.*', 'model_sc
                          'law', 'switching', 'boundary_layer', 'torque_limit_nm')
 # Parameters only the ROS controller node has.
 CONTROLLER_NODE_PARAMETERS = ('odom_timeout_s', 'reference_sync', 'reference_timeout_s',
-                              'reference_max_gap_s')
+                              'reference_max_gap_s', 'odom_qos')
 
 
 def controller_config_from_parameters(flat: Mapping[str, Any]) -> ControllerConfig:

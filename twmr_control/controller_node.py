@@ -26,13 +26,15 @@ No odometry for ``odom_timeout_s`` (steady clock) → one zero-torque command an
 integral is frozen, and restarts from zero when odometry returns, so S starts at e_v again
 with no jump from a stale integral.
 
-``odom``'s QoS follows the sync: with ``exact`` (a lockstep plant, which waits for the answer to
-every state) reliable, so no state goes unanswered, and after an outage the writer's backlog
-collapses into the one message waiting for its reference; with ``extrapolate`` (wall time, a
-real robot) best effort (``ros_common.CONTROL_QOS``), because a reliable reader would first get
-the backlog (up to a second of the robot standing still) and compute on it in one burst,
-winding the integral up on a loop that was not closed. A lost sample is one step fewer (the
-integral's step is the time between the stamps computed). A live change of the sync
+``odom_qos: auto`` follows the sync: with ``exact`` (a lockstep plant, which waits for the
+answer to every state) reliable, so no state goes unanswered; with ``extrapolate`` (wall time,
+a real robot) best effort (``ros_common.CONTROL_QOS``), because after an outage a reliable
+reader first gets the writer's backlog (up to a second of the robot standing still) and
+computes on it in one burst, winding the integral up on a loop that was not closed. A lost
+sample is one step fewer (the integral's step is the time between the stamps computed).
+Under exact sync a backlog whose stamps have no reference yet (the path's clock stopped with
+the plant's, as across a partition) collapses into the one message waiting; a free-running
+simulation under sim time whose path kept its clock should set ``best_effort``. A live change
 subscribes again.
 """
 from __future__ import annotations
@@ -49,7 +51,7 @@ from std_srvs.srv import Trigger
 from twmr_control.controller import (ControllerConfig,
                                      ControllerState, ControlOutput, control_step,
                                      controller_config_from_parameters)
-from twmr_control.reference import ReferenceBuffer
+from twmr_control.reference import NS_PER_S, ReferenceBuffer
 from twmr_control.trajectory import ReferencePoint
 from twmr_sim.errors import ParameterError, TwmrError
 from twmr_sim.ros_common import (ACCEPT, CONTROL_QOS, current_values, declare_all, LATCHED_QOS,
@@ -57,12 +59,18 @@ from twmr_sim.ros_common import (ACCEPT, CONTROL_QOS, current_values, declare_al
                                  STREAM_QOS, TwmrNode)
 from twmr_sim.validation import choice, positive
 
+# t [s] is for reading; stamp_sec and stamp_nanosec give the odometry stamp exactly (a float
+# t loses ~240 ns at wall-clock times), step counts the state messages (0, 1, …) so that a
+# reader sees one it missed.
 STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
                 'tau_r', 'tau_l', 'x_r', 'y_r', 'phi_r', 'v_r', 'omega_r', 'saturated',
-                'dropped_nonfinite', 'dropped_stale', 'odom_timeouts')
+                'dropped_nonfinite', 'dropped_stale', 'odom_timeouts', 'stamp_sec',
+                'stamp_nanosec', 'step')
 REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
+ODOM_QOS = ('auto', 'reliable', 'best_effort')
 NODE_DEFAULTS: Dict[str, Any] = {'odom_timeout_s': 0.5, 'reference_sync': 'auto',
-                                 'reference_timeout_s': 0.2, 'reference_max_gap_s': 10.0}
+                                 'reference_timeout_s': 0.2, 'reference_max_gap_s': 10.0,
+                                 'odom_qos': 'auto'}
 
 PARAMETERS = {
     'control_rate_hz': ParamInfo('nominal control rate [Hz]', 1.0, 10000.0, read_only=True),
@@ -82,6 +90,8 @@ PARAMETERS = {
                                      0.0, 60.0),
     'reference_max_gap_s': ParamInfo('longest time a reference is carried forward or back to '
                                      'an odometry stamp [s]', 1e-3, 3600.0),
+    'odom_qos': ParamInfo('auto (reliable under exact sync, else best effort) | reliable | '
+                          'best_effort: how odom is read'),
 }
 WARN_PERIOD_S = 1.0
 
@@ -142,6 +152,7 @@ class ControllerNode(TwmrNode):
             'reference_timeout_s': float(flat['reference_timeout_s']),
             'reference_max_gap_s': positive('controller_node.reference_max_gap_s',
                                             flat['reference_max_gap_s']),
+            'odom_qos': choice('controller_node.odom_qos', flat['odom_qos'], ODOM_QOS),
         }
         return controller_config_from_parameters(flat), node_only
 
@@ -157,6 +168,8 @@ class ControllerNode(TwmrNode):
             sim_time = flat.get('use_sim_time', self.get_parameter('use_sim_time').value)
             sync = 'exact' if sim_time else 'extrapolate'
         self._exact = sync == 'exact'
+        reliable = {'auto': self._exact, 'reliable': True, 'best_effort': False}
+        self._odom_qos = STREAM_QOS if reliable[node_only['odom_qos']] else CONTROL_QOS
         self._reference_timeout_s = node_only['reference_timeout_s']
         self._max_gap_ns = round(node_only['reference_max_gap_s'] * 1e9)
 
@@ -172,13 +185,20 @@ class ControllerNode(TwmrNode):
         return ACCEPT
 
     def _subscribe_odometry(self) -> None:
-        """``odom`` with the QoS of the sync (module docstring), again when that changed."""
-        qos = STREAM_QOS if self._exact else CONTROL_QOS
-        if self._odom_sub is not None:
-            if self._odom_sub.qos_profile == qos:
-                return
-            self.destroy_subscription(self._odom_sub)
-        self._odom_sub = self.subscription(Odometry, 'odom', self._on_odometry, qos)
+        """``odom`` read with ``odom_qos`` (module docstring); when that changed, the new
+        reader is made first and what waits in the old one is taken before it goes, so only
+        a message in flight at that instant, before the new reader is matched, can be lost."""
+        old = self._odom_sub
+        if old is not None and old.qos_profile == self._odom_qos:
+            return
+        self._odom_sub = self.subscription(Odometry, 'odom', self._on_odometry, self._odom_qos)
+        if old is not None:
+            with old.handle:
+                taken = old.handle.take_message(Odometry, False)
+                while taken is not None:
+                    self._on_odometry(taken[0])
+                    taken = old.handle.take_message(Odometry, False)
+            self.destroy_subscription(old)
 
     # ------------------------------------------------------------ callbacks
     def _warn(self, key: str, text: str) -> None:
@@ -272,7 +292,8 @@ class ControllerNode(TwmrNode):
                                 output.e_v1, output.e_v2, output.s1, output.s2, output.u1,
                                 output.u2, tau_r, tau_l, *reference, float(output.saturated),
                                 float(self.dropped_nonfinite), float(self.dropped_stale),
-                                float(self.odom_timeouts)]
+                                float(self.odom_timeouts), float(t_ns // NS_PER_S),
+                                float(t_ns % NS_PER_S), float(self.published_states)]
         self._state_pub.publish(self._state_msg)
         self.published_states += 1
         if not self._active:

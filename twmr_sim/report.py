@@ -50,6 +50,14 @@ def _state_fields(msg: Any) -> List[str]:
     return dims[0].label.split(',') if dims else []
 
 
+def _state_stamp_ns(row: Dict[str, float]) -> int:
+    """The odometry stamp [ns] of a ~/state row: exact from stamp_sec / stamp_nanosec, else
+    (older bags) from t, which is off by up to ~240 ns at wall-clock times."""
+    if 'stamp_sec' in row:
+        return int(row['stamp_sec']) * 1_000_000_000 + int(row['stamp_nanosec'])
+    return round(row['t'] * 1e9)
+
+
 class RunData:
     """A recorded run, joined by stamp: arrays at the controller's steps (SI units)."""
 
@@ -84,7 +92,7 @@ class RunData:
             elif message.topic == state:
                 fields = _state_fields(msg)
                 row = dict(zip(fields, msg.data))
-                t_ns = round(row['t'] * 1e9)
+                t_ns = _state_stamp_ns(row)
                 surfaces[t_ns] = (row.get('s1', math.nan), row.get('s2', math.nan))
                 if 'tau_r' in row:
                     commanded[t_ns] = (row['tau_r'], row['tau_l'])
@@ -313,16 +321,18 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
                                              _topic(namespace, 'reference')])
     state_topic = reader.resolve_topic(_topic(namespace, STATE_TOPIC))
     recorded: Dict[int, Tuple[float, float]] = {}
-    steps: List[Tuple[int, ReferencePoint, bool]] = []  # stamp, R used, integral zero
+    # stamp, R used, integral zero (S = e_v), number of the state message
+    steps: List[Tuple[int, ReferencePoint, bool, float]] = []
     if state_topic is not None:
         for _, msg in reader.deserialized([state_topic]):
             row = dict(zip(_state_fields(msg), msg.data))
             if 'tau_r' in row:
-                t_ns = round(row['t'] * 1e9)
+                t_ns = _state_stamp_ns(row)
                 recorded[t_ns] = (row['tau_r'], row['tau_l'])
-                if 'x_r' in row:
+                if 'x_r' in row and 'step' in row:
                     steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
-                                  row['s1'] == row['e_v1'] and row['s2'] == row['e_v2']))
+                                  row['s1'] == row['e_v1'] and row['s2'] == row['e_v2'],
+                                  row['step']))
     state = ControllerState()
     if steps:
         measured: Dict[int, Tuple[float, ...]] = {}
@@ -331,17 +341,25 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
             if all(map(math.isfinite, values)):
                 measured.setdefault(t_ns, values)
         known = False  # whether our integral is the controller's
-        for t_ns, used, integral_zero in steps:
+        previous = -1.0
+        for t_ns, used, integral_zero, number in steps:
+            if number != previous + 1:  # the recorder missed a state: unknown until a restart
+                known = False
+            previous = number
             if integral_zero:
                 state.reset()
                 known = True
             values = measured.get(t_ns)
-            if values is None:  # the recorder missed it: unknown until the next restart
+            if values is None:  # the recorder missed its odometry: the same
                 known = False
             if not known:
                 continue
             out = control_step(state, config, t_ns * 1e-9, *values, *used)
-            yield t_ns, (out.tau_r, out.tau_l), recorded[t_ns]
+            torque = (out.tau_r, out.tau_l)
+            if not all(map(math.isfinite, torque)):  # the node sends zero and restarts
+                torque = (0.0, 0.0)
+                state.reset()
+            yield t_ns, torque, recorded[t_ns]
         return
     buffer = ReferenceBuffer()
     pending: Optional[Tuple[int, Tuple[float, ...]]] = None
@@ -403,7 +421,8 @@ def handle_replay_check(args: argparse.Namespace) -> int:
                 first = (f't = {t_ns * 1e-9:.3f} s: replayed {replayed}, recorded {recorded}')
     if compared == 0:
         raise BagError(f'{bag_path(Path(args.run))}: no recorded torque to compare with '
-                       f'(needs {STATE_TOPIC} with tau_r, tau_l)')
+                       f'(needs {STATE_TOPIC} with tau_r, tau_l, and a step where the '
+                       'integral is known: the first or one after an odometry timeout, S = e_v)')
     if mismatches:
         print(f'replay-check: {mismatches} of {compared} torques differ (max |Δτ| = '
               f'{worst:.3g} N·m); first at {first}')
