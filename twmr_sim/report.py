@@ -333,34 +333,15 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
                     steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
                                   row['s1'] == row['e_v1'] and row['s2'] == row['e_v2'],
                                   row['step']))
-    state = ControllerState()
     if steps:
         measured: Dict[int, Tuple[float, ...]] = {}
         for _, msg in reader.deserialized([odom]):
             t_ns, values = _odometry(msg)
             if all(map(math.isfinite, values)):
                 measured.setdefault(t_ns, values)
-        known = False  # whether our integral is the controller's
-        previous = -1.0
-        for t_ns, used, integral_zero, number in steps:
-            if number != previous + 1:  # the recorder missed a state: unknown until a restart
-                known = False
-            previous = number
-            if integral_zero:
-                state.reset()
-                known = True
-            values = measured.get(t_ns)
-            if values is None:  # the recorder missed its odometry: the same
-                known = False
-            if not known:
-                continue
-            out = control_step(state, config, t_ns * 1e-9, *values, *used)
-            torque = (out.tau_r, out.tau_l)
-            if not all(map(math.isfinite, torque)):  # the node sends zero and restarts
-                torque = (0.0, 0.0)
-                state.reset()
-            yield t_ns, torque, recorded[t_ns]
+        yield from _follow_state(steps, measured, recorded, config)
         return
+    state = ControllerState()
     buffer = ReferenceBuffer()
     pending: Optional[Tuple[int, Tuple[float, ...]]] = None
     last: Optional[int] = None
@@ -402,6 +383,37 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[
             pending = (t_ns, values)
             continue
         yield step(t_ns, values)
+
+
+def _follow_state(steps: List[Tuple[int, Any, bool, float]],
+                  measured: Dict[int, Tuple[float, ...]],
+                  recorded: Dict[int, Tuple[float, float]], config: Any) -> Iterator[
+        Tuple[int, Tuple[float, float], Optional[Tuple[float, float]]]]:
+    """``replay`` along the recorded ``~/state`` rows (its docstring): ``steps`` are
+    (stamp, reference used, integral zero, message number), ``measured`` the odometry by
+    stamp."""
+    from twmr_control.controller import ControllerState, control_step
+    state = ControllerState()
+    known = False  # whether our integral is the controller's
+    previous = -1.0
+    for t_ns, used, integral_zero, number in steps:
+        if number != previous + 1:  # the recorder missed a state: unknown until a restart
+            known = False
+        previous = number
+        if integral_zero:
+            state.reset()
+            known = True
+        values = measured.get(t_ns)
+        if values is None:  # the recorder missed its odometry: the same
+            known = False
+        if not known:
+            continue
+        out = control_step(state, config, t_ns * 1e-9, *values, *used)
+        torque = (out.tau_r, out.tau_l)
+        if not all(map(math.isfinite, torque)):  # the node sends zero and restarts
+            torque = (0.0, 0.0)
+            state.reset()
+        yield t_ns, torque, recorded[t_ns]
 
 
 def handle_replay_check(args: argparse.Namespace) -> int:
