@@ -25,7 +25,7 @@ def _config_files(sub: str) -> list:
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*', 'bench']),
+    packages=find_packages(exclude=['test', 'test.*']),
     package_data={'twmr_sim': ['py.typed'], 'twmr_control': ['py.typed']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -50,10 +50,10 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'twmr = twmr_sim.cli:main',
-            'plant_node = twmr_sim.plant_node:main',
-            'path_node = twmr_control.path_node:main',
-            'controller_node = twmr_control.controller_node:main',
+            'twmr = twmr_sim.cli.main:main',
+            'plant_node = twmr_sim.ros.plant_node:main',
+            'path_node = twmr_control.ros.path_node:main',
+            'controller_node = twmr_control.ros.controller_node:main',
             'recorder_node = twmr_sim.bag.recorder_node:main',
             'player_node = twmr_sim.bag.player_node:main',
         ],

@@ -9,7 +9,7 @@ stays on the veth (and each namespace's own ``lo``).
 
     pair = VethPair.create('part')            # namespaces twpart<pid>p / twpart<pid>c
     try:
-        child = NamespacedProcess('plant', pair.plant, ['-m', 'twmr_sim.plant_node'],
+        child = NamespacedProcess('plant', pair.plant, ['-m', 'twmr_sim.ros.plant_node'],
                                   ros_env(pair.plant, pair.controller, log_dir), folder)
         ...
         pair.cut()                            # plant's veth down: both directions lost

@@ -11,7 +11,7 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from twmr_control.controller_node import STATE_FIELDS
+from twmr_control.ros.controller_node import STATE_FIELDS
 
 DEADLINE_S = 30.0
 

@@ -14,7 +14,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 import yaml
 
-from twmr_sim import cli
+from twmr_sim.cli import main as cli
 from twmr_sim.bag.reader import BagReader, parse_offered_qos
 from twmr_sim.bag.recorder import BagWriter, WriterOptions
 from twmr_sim.errors import BagError
@@ -137,7 +137,7 @@ def test_cli_play_nonexistent_as_a_process():
     env = dict(os.environ)
     env['PYTHONPATH'] = os.pathsep.join(
         [str(PROJECT_ROOT)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    done = subprocess.run([sys.executable, '-m', 'twmr_sim.cli', 'play', '/nonexistent'],
+    done = subprocess.run([sys.executable, '-m', 'twmr_sim.cli.main', 'play', '/nonexistent'],
                           cwd=PROJECT_ROOT, env=env, capture_output=True, text=True,
                           timeout=60)
     assert done.returncode == 2

@@ -24,7 +24,7 @@ from rosbags.interfaces import (
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from twmr_sim.bag import cli as bag_cli
+from twmr_sim.cli import bag as bag_cli
 from twmr_sim.bag.player import (
     DEFAULT_CLOCK_HZ,
     parse_remaps,
@@ -38,7 +38,8 @@ from twmr_sim.bag.player_node import play_bag, PlayerNode
 from twmr_sim.bag.reader import BagMessage, BagReader, message_type
 from twmr_sim.bag.recorder import BagWriter, WriterOptions
 from twmr_sim.bag.recorder_node import RecorderNode
-from twmr_sim.errors import BagError, ParameterError
+from twmr_sim.errors import BagError
+from twmr_control.core.errors import ParameterError
 
 DEADLINE_S = 20.0
 MEDIAN_TOLERANCE_S = 0.005

@@ -44,7 +44,8 @@ from twmr_sim.bag.recorder import (
     WriterOptions,
 )
 from twmr_sim.bag.recorder_node import DEFAULT_TOPICS, RecorderNode
-from twmr_sim.errors import BagError, ParameterError
+from twmr_sim.errors import BagError
+from twmr_control.core.errors import ParameterError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 DEADLINE_S = 20.0
@@ -290,7 +291,7 @@ def test_recorder_stamps_with_sim_time(ros_context, tmp_path):
 
 
 def test_cli_record_runs_for_a_duration(tmp_path, capsys):
-    from twmr_sim import cli
+    from twmr_sim.cli import main as cli
 
     bag = tmp_path / 'cli'
     assert cli.main(['record', '--out', str(bag), '--topics', 'chatter', '--duration', '0.3',

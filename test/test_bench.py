@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 import math
 
-from twmr_sim.bench import BENCHES
-from twmr_sim.cli import main
+from twmr_sim.analysis.bench import BENCHES
+from twmr_sim.cli.main import main
 
 
 def test_quick_bench_writes_every_row_as_json(tmp_path, capfd) -> None:

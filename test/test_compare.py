@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from twmr_sim import cli
-from twmr_sim.compare import comparison_markdown, MARKDOWN_COLUMNS, parse_list
-from twmr_sim.errors import ParameterError
-from twmr_sim.runner import run_offline
-from twmr_sim.scenario import Scenario
+from twmr_sim.cli import main as cli
+from twmr_sim.analysis.compare import comparison_markdown, MARKDOWN_COLUMNS, parse_list
+from twmr_control.core.errors import ParameterError
+from twmr_sim.offline.runner import run_offline
+from twmr_sim.offline.scenario import Scenario
 
 COMMAND = ['compare', '--scenarios', 'nominal,disturbance_constant',
            '--laws', 'ismc,computed_torque', '--duration', '30']

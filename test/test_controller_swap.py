@@ -22,12 +22,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from twmr_control.controller_node import ControllerNode
-from twmr_control.tracking import tracking_error
+from twmr_control.ros.controller_node import ControllerNode
+from twmr_control.core.tracking import tracking_error
 from twmr_sim.bag.recorder_node import RecorderNode
-from twmr_sim.parameters import load_parameters
-from twmr_sim.report import replay
-from twmr_sim.ros_common import fill_odometry
+from twmr_control.core.parameters import load_parameters
+from twmr_sim.analysis.report import replay
+from twmr_control.ros.conversions import fill_odometry
 
 from ros_helpers import shut_down, spin_for, spin_until, state_of
 

@@ -14,15 +14,16 @@ import math
 import numpy as np
 import pytest
 
-from twmr_control.controller import control_step, ControllerConfig, ControllerState, Gains
-from twmr_control.tracking import tracking_error_rate
-from twmr_sim.array_math import NUMPY, SCALAR
-from twmr_sim.disturbance import Disturbance
-from twmr_sim.dynamics import (coriolis_matrix, inertia_matrix, PlantCoefficients,
-                               state_derivative, wheel_map)
-from twmr_sim.plant import integrate_hold, Plant, PlantConfig
-from twmr_sim.pose import Pose2D
-from twmr_sim.robot import RobotParameters
+from twmr_control.core.controller import control_step, ControllerConfig, ControllerState, Gains
+from twmr_control.core.tracking import tracking_error_rate
+from twmr_control.core.array_math import NUMPY, SCALAR
+from twmr_sim.plant.disturbance import Disturbance
+from twmr_control.core.dynamics import coriolis_matrix, inertia_matrix, wheel_map
+from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
+from twmr_sim.plant.integrator import integrate_hold
+from twmr_sim.plant.simulator import Plant, PlantConfig
+from twmr_control.core.pose import Pose2D
+from twmr_control.core.robot import RobotParameters
 
 TABLE_1 = dict(b=0.39, r=0.16, d=0.45, l=1.2, m_c=32.67, m_w=2.75, I_c=17.85, I_w=0.0135,
                I_m=0.0068)

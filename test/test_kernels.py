@@ -1,8 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The plant math ``plant.rk4_hold`` in its three uses, held together.
+"""The plant math ``integrator.rk4_hold`` in its three uses, held together.
 
-Python floats (the single run) against numba's compiled lane loop (``twmr_sim.kernels``,
+Python floats (the single run) against numba's compiled lane loop (``twmr_sim.batch.kernels``,
 bit for bit) and against numpy arrays (``integrate_hold(..., xp=NUMPY)``, to 1e-12), for
 every disturbance kind, with and without wheel friction; its disturbance against
 ``Disturbance.at`` through a textbook RK4; and the kernel's loading rules (numba missing or
@@ -16,13 +16,14 @@ import sys
 import numpy as np
 import pytest
 
-from twmr_sim import kernels, plant
-from twmr_sim.array_math import NUMPY, SCALAR
-from twmr_sim.batch import plant_hold
-from twmr_sim.disturbance import Disturbance, KINDS
-from twmr_sim.dynamics import PlantCoefficients, state_derivative
-from twmr_sim.plant import integrate_hold
-from twmr_sim.robot import RobotParameters
+from twmr_sim.batch import kernels
+from twmr_sim.plant import integrator
+from twmr_control.core.array_math import NUMPY, SCALAR
+from twmr_sim.batch.engine import plant_hold
+from twmr_sim.plant.disturbance import Disturbance, KINDS
+from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
+from twmr_sim.plant.integrator import integrate_hold
+from twmr_control.core.robot import RobotParameters
 
 LANES = 12
 HOLDS = 6          # control periods of 10 RK4 steps of 1 ms
@@ -161,8 +162,8 @@ def test_rk4_hold_disturbance_is_disturbance_at(kind):
 
 
 def test_disturbance_codes_cover_every_kind():
-    assert sorted(plant.DISTURBANCE_CODES) == sorted(KINDS)
-    assert len(set(plant.DISTURBANCE_CODES.values())) == len(KINDS)
+    assert sorted(integrator.DISTURBANCE_CODES) == sorted(KINDS)
+    assert len(set(integrator.DISTURBANCE_CODES.values())) == len(KINDS)
 
 
 # --- loading -----------------------------------------------------------------------------
@@ -186,9 +187,9 @@ def test_twmr_numba_0_disables_the_kernel(fresh_loader, monkeypatch):
 
 
 def test_cache_is_named_after_plant_source(compiled):
-    """numba does not see edits of plant.py in the lane loop's cache (kernels.py docstring):
-    the cache entry's name carries a digest of plant.py."""
-    digest = kernels._source_digest(plant.__file__)
+    """numba does not see edits of integrator.py in the lane loop's cache (kernels.py docstring):
+    the cache entry's name carries a digest of integrator.py."""
+    digest = kernels._source_digest(integrator.__file__)
     assert digest and compiled.py_func.__qualname__ == f'hold_lanes_{digest}'
     assert kernels._source_digest('/nonexistent/plant.py') is None
 

@@ -61,17 +61,17 @@ import numpy as np
 import pytest
 
 from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, Side, VethPair
-from twmr_control.controller_node import NODE_DEFAULTS as CONTROLLER_DEFAULTS
-from twmr_control.controller_node import STATE_FIELDS
-from twmr_control.tracking import tracking_error
+from twmr_control.ros.controller_node import NODE_DEFAULTS as CONTROLLER_DEFAULTS
+from twmr_control.ros.controller_node import STATE_FIELDS
+from twmr_control.core.tracking import tracking_error
 from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
-from twmr_sim.dynamics import inertia_matrix
-from twmr_sim.ros_common import read_odometry, stamp_to_ns
-from twmr_sim.parameters import load_parameters
-from twmr_sim.plant_node import WATCHDOG
-from twmr_sim.report import replay
-from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
-from twmr_sim.scenario import Scenario
+from twmr_control.core.dynamics import inertia_matrix
+from twmr_control.ros.conversions import read_odometry, stamp_to_ns
+from twmr_control.core.parameters import load_parameters
+from twmr_sim.ros.plant_node import WATCHDOG
+from twmr_sim.analysis.report import replay
+from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
+from twmr_sim.offline.scenario import Scenario
 
 TAG = 'part'
 PAPER = ['--params-file', 'config/paper.yaml']
@@ -199,9 +199,9 @@ class Graph:
         # test_nodes_by_hand), so every override is node-qualified.
         return [self._recorder('recorder_c', side, self.c_bag, C_TOPICS),
                 self._start('path_node', side,
-                            ['-m', 'twmr_control.path_node', '--ros-args', *PAPER]),
+                            ['-m', 'twmr_control.ros.path_node', '--ros-args', *PAPER]),
                 self._start('controller_node', side, [
-                    '-m', 'twmr_control.controller_node', '--ros-args', *PAPER])]
+                    '-m', 'twmr_control.ros.controller_node', '--ros-args', *PAPER])]
 
     def start_plant_recorder(self) -> List[NamespacedProcess]:
         return [self._recorder('recorder_p', self.pair.plant, self.p_bag, P_TOPICS)]
@@ -209,7 +209,7 @@ class Graph:
     def start_plant(self) -> List[NamespacedProcess]:
         """P: the plant, free-running: it steps from the moment it exists."""
         return [self._start('plant_node', self.pair.plant, [
-            '-m', 'twmr_sim.plant_node', '--ros-args', *PAPER,
+            '-m', 'twmr_sim.ros.plant_node', '--ros-args', *PAPER,
             '-p', 'plant_node:lockstep:=false', '-p', 'plant_node:real_time_factor:=1.0',
             '-p', f'plant_node:timeout_action:={self.timeout_action}'])]
 
@@ -912,7 +912,7 @@ def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_
     (the paper's ~92 N·m when the controller's first step is at t = 0).
 
     What makes it so, each found by this test: the controller reads odometry and a
-    free-running plant reads commands best effort (``ros_common.CONTROL_QOS``). Reliable
+    free-running plant reads commands best effort (``twmr_control.ros.node.CONTROL_QOS``). Reliable
     readers first delivered a second of stale odometry of the braked robot in one burst
     and held the first commands back behind the lost zero command until Fast DDS's next
     heartbeat (0.29 s): the controller integrated on a loop that was not closed and asked

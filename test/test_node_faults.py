@@ -26,14 +26,14 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool, Float64MultiArray
 
-from twmr_control.controller import ControllerState, control_step
-from twmr_control.controller_node import ControllerNode
-from twmr_control.reference import carry_forward
-from twmr_control.tracking import tracking_error
-from twmr_control.trajectory import ReferencePoint
+from twmr_control.core.controller import ControllerState, control_step
+from twmr_control.ros.controller_node import ControllerNode
+from twmr_control.core.reference import carry_forward
+from twmr_control.core.tracking import tracking_error
+from twmr_control.core.trajectory import ReferencePoint
 from twmr_sim.errors import SimulationError
-from twmr_sim.plant_node import PlantNode
-from twmr_sim.ros_common import fill_odometry, read_odometry
+from twmr_sim.ros.plant_node import PlantNode
+from twmr_control.ros.conversions import fill_odometry, read_odometry
 
 from ros_helpers import shut_down, spin_for, spin_until, state_of
 

@@ -31,12 +31,12 @@ from typing import Dict, Iterator, List, Sequence
 
 import pytest
 
-from twmr_control.tracking import tracking_error
-from twmr_sim.ros_common import read_odometry
+from twmr_control.core.tracking import tracking_error
+from twmr_control.ros.conversions import read_odometry
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 PAPER = ['--params-file', 'config/paper.yaml']
-NODES = ('twmr_sim.plant_node', 'twmr_control.path_node', 'twmr_control.controller_node')
+NODES = ('twmr_sim.ros.plant_node', 'twmr_control.ros.path_node', 'twmr_control.ros.controller_node')
 STOP_TIMEOUT_S = 30.0
 BAD_START_TIMEOUT_S = 60.0
 RUN_TIMEOUT_S = 300.0
@@ -190,26 +190,26 @@ def test_three_processes_track_the_path_in_lockstep(ros_context, tmp_path):
 # --- a bad parameter at start ---------------------------------------------------------------
 
 BAD_STARTS = [
-    pytest.param('twmr_control.controller_node', ['-p', 'gains.C1:=-1.0'], 'gains.C1',
+    pytest.param('twmr_control.ros.controller_node', ['-p', 'gains.C1:=-1.0'], 'gains.C1',
                  id='controller-C1-negative'),
-    pytest.param('twmr_control.controller_node', PAPER + ['-p', 'controller_node:gains.C1:=-1.0'],
+    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'controller_node:gains.C1:=-1.0'],
                  'gains.C1', id='controller-C1-negative-over-paper'),
-    pytest.param('twmr_control.controller_node', PAPER + ['-p', 'controller_node:gains.C3:=0.0'],
+    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'controller_node:gains.C3:=0.0'],
                  'gains.C3', id='controller-C3-zero'),
-    pytest.param('twmr_control.controller_node', PAPER + ['-p', 'gains.CC1:=3.0'], 'gains.CC1',
+    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'gains.CC1:=3.0'], 'gains.CC1',
                  id='controller-typo'),
-    pytest.param('twmr_control.controller_node', PAPER + ['-p', 'controller_node:switching:=bang'],
+    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'controller_node:switching:=bang'],
                  'switching', id='controller-switching-unknown'),
-    pytest.param('twmr_sim.plant_node', ['-p', 'rate_hz:=0.0'], 'rate_hz', id='plant-rate-zero'),
-    pytest.param('twmr_sim.plant_node', PAPER + ['-p', 'plant_node:rate_hz:=0.0'], 'rate_hz',
+    pytest.param('twmr_sim.ros.plant_node', ['-p', 'rate_hz:=0.0'], 'rate_hz', id='plant-rate-zero'),
+    pytest.param('twmr_sim.ros.plant_node', PAPER + ['-p', 'plant_node:rate_hz:=0.0'], 'rate_hz',
                  id='plant-rate-zero-over-paper'),
-    pytest.param('twmr_sim.plant_node', ['-p', 'rate_hz:=fast'], 'rate_hz',
+    pytest.param('twmr_sim.ros.plant_node', ['-p', 'rate_hz:=fast'], 'rate_hz',
                  id='plant-rate-not-a-number'),
-    pytest.param('twmr_sim.plant_node', PAPER + ['-p', 'plant_node:rate_hz:=500'], 'rate_hz',
+    pytest.param('twmr_sim.ros.plant_node', PAPER + ['-p', 'plant_node:rate_hz:=500'], 'rate_hz',
                  id='plant-rate-an-integer'),
-    pytest.param('twmr_sim.plant_node', PAPER + ['-p', 'rate_hzz:=1000.0'], 'rate_hzz',
+    pytest.param('twmr_sim.ros.plant_node', PAPER + ['-p', 'rate_hzz:=1000.0'], 'rate_hzz',
                  id='plant-typo'),
-    pytest.param('twmr_control.path_node', PAPER + ['-p', 'path_node:speed_mps:=-1.0'],
+    pytest.param('twmr_control.ros.path_node', PAPER + ['-p', 'path_node:speed_mps:=-1.0'],
                  'speed_mps', id='path-speed-negative'),
 ]
 
@@ -234,7 +234,7 @@ def test_typo_in_a_parameter_file_exits_with_one_line(tmp_path):
     """A parameter file with a misspelt controller gain (``Cl`` for ``C1``)."""
     typo = tmp_path / 'typo.yaml'
     typo.write_text('controller_node:\n  ros__parameters:\n    gains:\n      Cl: 12.0\n')
-    assert_refused_at_start('twmr_control.controller_node',
+    assert_refused_at_start('twmr_control.ros.controller_node',
                             PAPER + ['--params-file', str(typo)], 'gains.Cl', tmp_path)
 
 
@@ -246,7 +246,7 @@ def test_typo_in_a_parameter_file_exits_with_one_line(tmp_path):
 def test_unreadable_arguments_exit_without_traceback(args, parameter, tmp_path):
     """rcl itself logs one ``[ERROR] ... Failed to parse global arguments`` line first; the
     node's own message must come last and name what was wrong."""
-    with children([('twmr_control.controller_node', args)], tmp_path) as (child,):
+    with children([('twmr_control.ros.controller_node', args)], tmp_path) as (child,):
         code = child.wait_for_exit(BAD_START_TIMEOUT_S)
         stderr = child.stderr
     lines = [line for line in stderr.splitlines() if line.strip()]

@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
-from twmr_sim import cli
-from twmr_sim.metrics import compute_metrics, settling_time
-from twmr_sim.runner import run_offline, TIMESERIES_COLUMNS
-from twmr_sim.scenario import Scenario
+from twmr_sim.cli import main as cli
+from twmr_sim.offline.metrics import compute_metrics, settling_time
+from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
+from twmr_sim.offline.scenario import Scenario
 
 METRIC_KEYS = {'settling_time_s', 'error_rms_mm', 'error_max_mm', 'heading_error_rms_deg',
                'v_mean_mm_s', 'v_std_mm_s', 'v_peak_mm_s', 'torque_peak_nm', 'torque_rms_nm',

@@ -19,9 +19,9 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
-from twmr_control.path_node import PathNode
-from twmr_control.trajectory_clock import TrajectoryClock
-from twmr_sim.ros_common import read_odometry
+from twmr_control.ros.path_node import PathNode
+from twmr_control.core.trajectory_clock import TrajectoryClock
+from twmr_control.ros.conversions import read_odometry
 
 from ros_helpers import shut_down, spin_until
 

@@ -12,11 +12,17 @@ import math
 from hypothesis import given, settings, strategies as st
 import numpy as np
 
-from twmr_control.controller import (ControllerConfig, ControllerState, control_step, Gains,
-                                     LAWS, SWITCHING)
-from twmr_sim.odometry import OdometryChannel, OdometryFaults
-from twmr_sim.plant import Plant, PlantConfig
-from twmr_sim.robot import RobotParameters
+from twmr_control.core.controller import (
+    ControllerConfig,
+    ControllerState,
+    control_step,
+    Gains,
+    LAWS,
+    SWITCHING,
+)
+from twmr_sim.plant.odometry import OdometryChannel, OdometryFaults
+from twmr_sim.plant.simulator import Plant, PlantConfig
+from twmr_control.core.robot import RobotParameters
 
 PROPERTY = settings(max_examples=200, deadline=None)
 

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 import yaml
 
-from twmr_sim.cli import main
-from twmr_sim.report import RunData
+from twmr_sim.cli.main import main
+from twmr_sim.analysis.report import RunData
 
 DURATION_S = 12.0  # > 10 s, so the steady-state metrics exist
 STEPS = 1201
@@ -199,7 +199,7 @@ def test_report_opens_the_bag_of_a_run_killed_with_sigkill(tmp_path: Path) -> No
 
     out = tmp_path / 'killed'
     env = dict(os.environ, PYTHONPATH=str(Path(__file__).resolve().parents[1]))
-    process = subprocess.Popen([sys.executable, '-m', 'twmr_sim.cli', 'run', '--duration',
+    process = subprocess.Popen([sys.executable, '-m', 'twmr_sim.cli.main', 'run', '--duration',
                                 '200', '--out', str(out)], env=env,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -21,10 +21,10 @@ from typing import Any, List
 import numpy as np
 import pytest
 
-from twmr_sim import cli
-from twmr_sim.graph import run_graph
-from twmr_sim.runner import RunResult, run_offline, TIMESERIES_COLUMNS
-from twmr_sim.scenario import Scenario
+from twmr_sim.cli import main as cli
+from twmr_sim.ros.graph import run_graph
+from twmr_sim.offline.runner import RunResult, run_offline, TIMESERIES_COLUMNS
+from twmr_sim.offline.scenario import Scenario
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE = 1e-9
@@ -77,8 +77,8 @@ def test_full_paper_run_through_ros_equals_offline():
 EVENTS_RUN = """
 import sys
 import numpy as np
-from twmr_sim.graph import run_graph
-from twmr_sim.scenario import Scenario
+from twmr_sim.ros.graph import run_graph
+from twmr_sim.offline.scenario import Scenario
 scenario = Scenario.load(overrides=sys.argv[2:], duration_s=float(sys.argv[1]))
 np.save('events_timeseries.npy', run_graph(scenario, 'events').timeseries)
 """

@@ -12,14 +12,19 @@ from typing import Callable, Dict, Tuple
 import numpy as np
 import pytest
 
-from twmr_control.controller import ControllerState, control_step
-from twmr_sim import cli
-from twmr_sim.dynamics import inertia_matrix, wheel_map
-from twmr_sim.errors import ConfigFileError, ParameterError
-from twmr_sim.odometry import OdometryChannel, OdometryFaults, odometry_faults_from_parameters
-from twmr_sim.plant import CommandWatchdog, Plant, WatchdogConfig
-from twmr_sim.runner import RunResult, run_offline
-from twmr_sim.scenario import available_scenarios, Scenario, scenario_dir
+from twmr_control.core.controller import ControllerState, control_step
+from twmr_sim.cli import main as cli
+from twmr_control.core.dynamics import inertia_matrix, wheel_map
+from twmr_control.core.errors import ConfigFileError, ParameterError
+from twmr_sim.plant.odometry import (
+    OdometryChannel,
+    OdometryFaults,
+    odometry_faults_from_parameters,
+)
+from twmr_sim.plant.watchdog import CommandWatchdog, WatchdogConfig
+from twmr_sim.plant.simulator import Plant
+from twmr_sim.offline.runner import RunResult, run_offline
+from twmr_sim.offline.scenario import available_scenarios, Scenario, scenario_dir
 
 SCENARIOS = ('nominal', 'smooth', 'disturbance_constant', 'disturbance_sinusoid',
              'disturbance_beyond_bound', 'mismatch', 'torque_limit', 'odom_noise',

@@ -17,12 +17,13 @@ import numpy as np
 import pytest
 import yaml
 
-from twmr_sim.batch import OnlineMetrics, run_batch, simulate_chunk
-from twmr_sim.cli import main
-from twmr_sim.errors import ConfigFileError, ParameterError, SimulationError, TwmrError
-from twmr_sim.metrics import compute_metrics
-from twmr_sim.runner import run_offline
-from twmr_sim.scenario import Scenario
+from twmr_sim.batch.engine import OnlineMetrics, run_batch, simulate_chunk
+from twmr_sim.cli.main import main
+from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
+from twmr_sim.errors import SimulationError
+from twmr_sim.offline.metrics import compute_metrics
+from twmr_sim.offline.runner import run_offline
+from twmr_sim.offline.scenario import Scenario
 from twmr_sim.sweep import (bench_sweep, load_spec, override_strings, parse_spec, ProgressBar,
                             quantiles, read_variants_csv, run_sweep, variant_table,
                             write_sweep)
@@ -75,7 +76,7 @@ def spec_document(**changes):
 def plant_path(request, monkeypatch):
     """The batch engine's plant: numba's compiled kernel (skipped where numba is not
     installed), or the numpy fallback of ``integrate_hold``."""
-    from twmr_sim import kernels
+    from twmr_sim.batch import kernels
     if request.param == 'numpy':
         monkeypatch.setattr(kernels, 'batch_hold', lambda: None)
     elif kernels.batch_hold() is None:

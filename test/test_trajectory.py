@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from twmr_control.tracking import tracking_error
-from twmr_control.trajectory import Segment, Trajectory, trajectory_from_parameters
-from twmr_sim.array_math import NUMPY, wrap_angle
-from twmr_sim.parameters import load_parameters, node_parameters
-from twmr_sim.pose import Pose2D
+from twmr_control.core.tracking import tracking_error
+from twmr_control.core.trajectory import Segment, Trajectory, trajectory_from_parameters
+from twmr_control.core.array_math import NUMPY, wrap_angle
+from twmr_control.core.parameters import load_parameters, node_parameters
+from twmr_control.core.pose import Pose2D
 
 PAPER_SEGMENTS = ['line 2.0', 'arc 2.0 90', 'line 2.0', 'arc 2.0 90', 'line 2.0']
 

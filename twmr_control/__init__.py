@@ -1,7 +1,7 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""twmr_control: reference trajectory, kinematic controller and integral sliding mode control.
+"""What a robot runs: reference trajectory, kinematic controller and integral sliding mode.
 
-Pure modules (no rclpy): ``trajectory``, ``tracking``, ``controller``. ROS modules:
-``path_node`` and ``controller_node``.
+``core`` is pure Python and numpy (no rclpy); ``ros`` holds the two nodes and what every node
+shares. Nothing here imports ``twmr_sim``.
 """

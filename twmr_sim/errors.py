@@ -1,19 +1,9 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Domain exceptions. Messages say which parameter or file, what was expected, what was found."""
+"""Errors of the simulation and bag tools (the core's are in ``twmr_control.core.errors``)."""
 from __future__ import annotations
 
-
-class TwmrError(Exception):
-    """Base of every error this project raises on bad input."""
-
-
-class ParameterError(TwmrError, ValueError):
-    """A parameter (robot, gain, rate, path, scenario…) is missing, malformed or out of range."""
-
-
-class ConfigFileError(TwmrError):
-    """A configuration file cannot be read or does not have the expected layout."""
+from twmr_control.core.errors import TwmrError
 
 
 class BagError(TwmrError):

@@ -46,13 +46,21 @@ import zlib
 import numpy as np
 import yaml
 
-from twmr_sim.batch import DEFAULT_CHUNK, positive_int, run_batch, VariantOutcome
-from twmr_sim.errors import ConfigFileError, ParameterError, TwmrError
-from twmr_sim.outputs import default_run_dir, staged_output
-from twmr_sim.parameters import (default_config_dir, Flat, flatten, merge_files, NODES,
-                                 paper_config_path, read_yaml, WILDCARD)
-from twmr_sim.scenario import Scenario, scenario_path
-from twmr_sim.validation import finite_float, positive
+from twmr_sim.batch.engine import DEFAULT_CHUNK, positive_int, run_batch, VariantOutcome
+from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
+from twmr_sim.offline.outputs import default_run_dir, staged_output
+from twmr_control.core.parameters import (
+    default_config_dir,
+    Flat,
+    flatten,
+    merge_files,
+    NODES,
+    paper_config_path,
+    read_yaml,
+    WILDCARD,
+)
+from twmr_sim.offline.scenario import Scenario, scenario_path
+from twmr_control.core.validation import finite_float, positive
 
 DISTRIBUTIONS = ('uniform', 'loguniform', 'normal', 'choice')
 SPEC_KEYS = ('description', 'base', 'scenario', 'variants', 'seed', 'duration_s', 'set',
@@ -634,7 +642,7 @@ def bench_sweep(variants: int, duration_s: Optional[float] = None,
         (wall), ``cpu_s_per_variant``, ``plant_kernel`` (``numba`` when the compiled batch
         plant is available here, else ``numpy``), ``ok`` (variants that ran through).
     """
-    from twmr_sim import kernels
+    from twmr_sim.batch import kernels
     spec = load_spec(default_config_dir() / 'sweeps' / 'robustness.yaml').with_options(
         variants=positive_int('variants', variants), duration_s=duration_s)
     duration = spec.duration_s

@@ -18,7 +18,7 @@ from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Optional, Seque
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from twmr_sim.bag.reader import BagMessage
-from twmr_sim.errors import ParameterError
+from twmr_control.core.errors import ParameterError
 
 __all__ = [
     'PlaybackQos',

@@ -46,8 +46,9 @@ from twmr_sim.bag.player import (
     Timeline,
 )
 from twmr_sim.bag.reader import BagReader, message_type, MissingMessageTypeError
-from twmr_sim.errors import BagError, ParameterError, TwmrError
-from twmr_sim.ros_common import descriptor, StopFlag
+from twmr_sim.errors import BagError
+from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_control.ros.node import descriptor, StopFlag
 
 __all__ = ['PlayerNode', 'PlayStats', 'main', 'play_bag']
 

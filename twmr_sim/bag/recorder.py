@@ -71,7 +71,8 @@ from rosbags.rosbag2.storage_mcap import (
 )
 import yaml
 
-from twmr_sim.errors import BagError, ParameterError
+from twmr_sim.errors import BagError
+from twmr_control.core.errors import ParameterError
 
 __all__ = [
     'BagWriter',

@@ -62,8 +62,8 @@ from rosbags.interfaces import (
 from twmr_sim.bag import one_line
 from twmr_sim.bag.reader import message_type, MissingMessageTypeError
 from twmr_sim.bag.recorder import BagWriter, request_qos, WriterOptions
-from twmr_sim.errors import ParameterError, TwmrError
-from twmr_sim.ros_common import descriptor, StopFlag
+from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_control.ros.node import descriptor, StopFlag
 
 __all__ = ['DEFAULT_TOPICS', 'RecorderNode', 'main', 'run_recorder']
 
@@ -164,7 +164,7 @@ class RecorderNode(Node):
                  discovery_period: float = 0.5, qos_event_warnings: bool = True,
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
-        # Without rclpy's default QoS-event handlers (see twmr_sim.ros_common.TwmrNode): the
+        # Without rclpy's default QoS-event handlers (see twmr_control.ros.node.TwmrNode): the
         # in-process simulation, whose endpoints are known to match, records faster.
         self._event_callbacks = None if qos_event_warnings else SubscriptionEventCallbacks(
             use_default_callbacks=False)

@@ -1,0 +1,62 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""Which reference applies to a measurement stamped t: the controller node's rule, kept pure
+so that ``twmr replay-check`` applies exactly the same one to a recorded run.
+
+The reference with the same stamp when there is one (lockstep simulation); otherwise the
+latest reference carried forward (or back) to t along its own constant (v_r, ω_r).
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, Optional, Tuple
+
+from twmr_control.core.trajectory import ReferencePoint
+
+NS_PER_S = 1_000_000_000
+
+
+def carry_forward(reference: ReferencePoint, dt: float) -> ReferencePoint:
+    """Move R along its own constant (v_r, ω_r) for dt [s] (dt may be negative)."""
+    x, y, phi, v, omega = reference
+    if abs(omega) < 1e-12:
+        return ReferencePoint(x + v * dt * math.cos(phi), y + v * dt * math.sin(phi), phi,
+                              v, omega)
+    end = phi + omega * dt
+    radius = v / omega
+    return ReferencePoint(x + radius * (math.sin(end) - math.sin(phi)),
+                          y - radius * (math.cos(end) - math.cos(phi)), end, v, omega)
+
+
+class ReferenceBuffer:
+    """Recent references by stamp [ns], bounded to ``capacity`` entries."""
+
+    def __init__(self, capacity: int = 256) -> None:
+        self._by_stamp: Dict[int, ReferencePoint] = {}
+        self._capacity = capacity
+        self.latest: Optional[Tuple[int, ReferencePoint]] = None
+
+    def add(self, t_ns: int, reference: ReferencePoint) -> None:
+        self._by_stamp[t_ns] = reference
+        if len(self._by_stamp) > self._capacity:
+            for stamp in sorted(self._by_stamp)[:self._capacity // 2]:
+                del self._by_stamp[stamp]
+        if self.latest is None or t_ns >= self.latest[0]:
+            self.latest = (t_ns, reference)
+
+    def has(self, t_ns: int) -> bool:
+        return t_ns in self._by_stamp
+
+    def at(self, t_ns: int, max_gap_ns: Optional[int] = None) -> Optional[ReferencePoint]:
+        """The reference valid at t_ns (module docstring); None before any reference, or
+        when the latest is more than ``max_gap_ns`` away from t_ns (two clocks that do not
+        agree, e.g. sim time against wall time, must not be bridged by extrapolation)."""
+        exact = self._by_stamp.get(t_ns)
+        if exact is not None:
+            return exact
+        if self.latest is None:
+            return None
+        stamp, reference = self.latest
+        if max_gap_ns is not None and abs(t_ns - stamp) > max_gap_ns:
+            return None
+        return carry_forward(reference, (t_ns - stamp) / NS_PER_S)

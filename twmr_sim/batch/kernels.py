@@ -1,0 +1,131 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""The plant of the batch engine, compiled with numba when it is installed (optional).
+
+Why this exists: the batch engine advances N variants together. Through
+``integrate_hold(..., xp=NUMPY)`` one control period of the plant (10 RK4 steps at 1 kHz)
+is about 1,400 numpy calls on arrays of N, and at N ~ 1000 each call costs its fixed
+overhead, not its arithmetic: the plant was ~90 % of a sweep's time. ``hold_lanes``
+instead loops over the variants in compiled code and runs, for each, ``integrator.rk4_hold``
+itself (the same source, compiled by numba; not a second copy of the math), ~0.1 µs per
+variant and RK4 step. With the same expressions in the same order and no fast-math, its
+results equal the Python float path of a single run to the last bit.
+
+numba is imported on the first ``batch_hold()`` only (it takes ~0.6 s), and not at all
+when it is not installed, when ``NUMBA_DISABLE_JIT`` is set, or when ``TWMR_NUMBA=0``: the
+batch engine then keeps the numpy path. Compiling takes a few seconds; ``cache=True``
+keeps the machine code for later processes in ``__pycache__`` beside the sources, or where
+numba's cache locators put it when that is read-only (``NUMBA_CACHE_DIR``, else the
+user's cache folder). With no writable place at all it compiles once per process instead.
+Each edit of integrator.py leaves its previous cache entry behind (~150 kB; stale, never loaded).
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import math
+import os
+from pathlib import Path
+import types
+from typing import Any, Callable, Optional
+import warnings
+
+import numpy as np
+
+from twmr_sim.plant import integrator
+
+# The compiled integrator.rk4_hold; hold_lanes' numba global, set before hold_lanes compiles.
+_rk4_hold: Any = None
+_kernel: Optional[Callable[..., None]] = None
+_loaded = False
+
+
+def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, a: np.ndarray,
+               c: np.ndarray, f: np.ndarray, b: np.ndarray, r: np.ndarray,
+               disturbance_code: int, offset: np.ndarray, amplitude: np.ndarray,
+               frequency_hz: np.ndarray, phase_rad: np.ndarray, step_change: np.ndarray,
+               step_time_s: np.ndarray, t0: float, step: float, substeps: int) -> None:
+    """``integrator.rk4_hold`` for every variant j, in place on ``state[:, j]``.
+
+    Args:
+        state: (7, N) float64, rows as ``dynamics.State``; overwritten with the result.
+        tau_r, tau_l: (N,) held wheel torques [N·m].
+        a, c, f: (4, N) ``PlantCoefficients`` matrices, row-major entries as rows.
+        b, r: (N,) half axle [m], wheel radius [m].
+        disturbance_code: ``integrator.DISTURBANCE_CODES`` of the shared kind.
+        offset, amplitude, step_change: (2, N); frequency_hz, phase_rad, step_time_s: (N,),
+            the ``Disturbance`` fields (``step_change`` = ``Disturbance.step``).
+        t0, step, substeps: as ``integrate_hold``.
+    """
+    for j in range(state.shape[1]):
+        end = _rk4_hold(
+            math.cos, math.sin,
+            (state[0, j], state[1, j], state[2, j], state[3, j], state[4, j], state[5, j],
+             state[6, j]),
+            tau_r[j], tau_l[j], (a[0, j], a[1, j], a[2, j], a[3, j]),
+            (c[0, j], c[1, j], c[2, j], c[3, j]), (f[0, j], f[1, j], f[2, j], f[3, j]),
+            b[j], r[j], disturbance_code, (offset[0, j], offset[1, j]),
+            (amplitude[0, j], amplitude[1, j]), frequency_hz[j], phase_rad[j],
+            (step_change[0, j], step_change[1, j]), step_time_s[j], t0, step, substeps)
+        for k in range(7):
+            state[k, j] = end[k]
+
+
+def batch_hold() -> Optional[Callable[..., None]]:
+    """``hold_lanes`` compiled, or None when numba is unavailable or disabled (docstring).
+
+    Compiled once per process, on the first call.
+    """
+    global _kernel, _loaded
+    if not _loaded:
+        _loaded = True
+        _kernel = _compile()
+    return _kernel
+
+
+def _compile() -> Optional[Callable[..., None]]:
+    global _rk4_hold
+    if os.environ.get('TWMR_NUMBA', '1').strip() == '0':
+        return None
+    if importlib.util.find_spec('numba') is None:
+        return None
+    try:
+        import numba
+    except (ImportError, OSError) as exc:  # installed, but e.g. built for another numpy
+        warnings.warn(f'twmr_sim.batch.kernels: numba is installed but does not import ({exc}); '
+                      'the batch engine uses its numpy plant', RuntimeWarning, stacklevel=3)
+        return None
+    if numba.config.DISABLE_JIT:
+        return None
+    # not cached itself: hold_lanes' cache entry holds its machine code
+    _rk4_hold = numba.njit(cache=False)(integrator.rk4_hold)
+    # numba's cache is invalidated by edits of the file that defines a function, not of the
+    # files of functions it calls (numba docs, "Cache invalidation"); hold_lanes inlines
+    # integrator.rk4_hold, so its cache entry is named after integrator.py's content as well.
+    digest = _source_digest(integrator.__file__)
+    if digest is None:
+        return numba.njit(cache=False)(hold_lanes)
+    lanes = types.FunctionType(hold_lanes.__code__, hold_lanes.__globals__, 'hold_lanes')
+    lanes.__qualname__ = f'hold_lanes_{digest}'   # numba names cache files by qualname
+    return _jit(numba, lanes)
+
+
+def _jit(numba: Any, function: Callable[..., Any]) -> Any:
+    """``numba.njit(cache=True)``, or without the cache when there is nowhere to write it."""
+    try:
+        return numba.njit(cache=True)(function)
+    except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
+        # one message for every function, so that Python shows it once per process
+        warnings.warn(f'twmr_sim.batch.kernels: numba finds no writable cache folder for '
+                      f'{Path(integrator.__file__).parent}; the batch plant is compiled anew in '
+                      'every process (a few seconds). Set NUMBA_CACHE_DIR to a writable '
+                      'folder to keep it.', RuntimeWarning)
+        return numba.njit(cache=False)(function)
+
+
+def _source_digest(path: Optional[str]) -> Optional[str]:
+    """A short hash of the file at ``path``; None when it cannot be read."""
+    try:
+        return hashlib.sha256(Path(str(path)).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return None

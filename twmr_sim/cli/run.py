@@ -1,0 +1,113 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``twmr run``: the paper's scenario (or any parameter file), offline or through ROS."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any, Dict, List
+
+from twmr_sim.offline.outputs import (
+    default_run_dir,
+    staged_output,
+    write_metrics,
+    write_timeseries,
+)
+from twmr_control.core.parameters import parameter_file_text
+from twmr_sim.offline.runner import RunResult, TIMESERIES_COLUMNS, run_offline
+from twmr_sim.offline.scenario import Scenario
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options every simulating command shares."""
+    parser.add_argument('--config', type=Path, default=None,
+                        help='ROS 2 parameter file (default: the installed config/paper.yaml)')
+    parser.add_argument('--scenario', default=None, metavar='NAME|FILE',
+                        help='parameter file layered over --config: a NAME of '
+                             'config/scenarios/NAME.yaml (e.g. disturbance_constant) or a '
+                             'path; --set goes on top')
+    parser.add_argument('--duration', type=float, default=None, metavar='S',
+                        help="simulated time [s] (default: the path's duration, 245.66 s)")
+    parser.add_argument('--switching', choices=('sign', 'sat', 'tanh'), default=None,
+                        help='ISMC switching function (default: from the config, sign)')
+    parser.add_argument('--set', dest='overrides', action='append', default=[],
+                        metavar='NODE.PARAM=VALUE',
+                        help='override one parameter, e.g. controller_node.gains.C1=12.0')
+
+
+def scenario_overrides(args: argparse.Namespace) -> List[str]:
+    overrides = list(args.overrides)
+    if args.switching:
+        overrides.append(f'controller_node.switching={args.switching}')
+    return overrides
+
+
+def load_scenario(args: argparse.Namespace) -> Scenario:
+    """The Scenario of ``args``: --config, then --scenario over it, then --set/--switching."""
+    return Scenario.load(args.config, scenario_overrides(args), args.duration,
+                         scenario=getattr(args, 'scenario', None))
+
+
+def write_run_files(folder: Path, result: RunResult, scenario: Scenario) -> Dict[str, Any]:
+    """Write ``metrics.json``, ``timeseries.csv`` and the ``parameters.yaml`` the run used
+    (a parameter file: ``--config`` it to repeat the run) into ``folder``."""
+    metrics = result.metrics()
+    write_metrics(folder / 'metrics.json', metrics)
+    (folder / 'parameters.yaml').write_text(parameter_file_text(scenario.parameters))
+    write_timeseries(folder / 'timeseries.csv', TIMESERIES_COLUMNS, result.timeseries)
+    return metrics
+
+
+def write_run(out: Path, result: RunResult, scenario: Scenario) -> Dict[str, Any]:
+    """``write_run_files`` into ``out``, atomically."""
+    with staged_output(out) as staging:
+        return write_run_files(staging, result, scenario)
+
+
+def _number(value: Any, digits: int) -> str:
+    """``value`` with ``digits`` decimals, or ``n/a`` for None (e.g. a run shorter than 10 s)."""
+    return 'n/a' if value is None else f'{value:.{digits}f}'
+
+
+def summary(metrics: Dict[str, Any]) -> str:
+    settling = metrics['settling_time_s']
+    text = (f"settling 1cm/1deg {settling['1cm_1deg']} s, 1mm/0.5deg {settling['1mm_0.5deg']} s;"
+            f" error RMS {_number(metrics['error_rms_mm'], 3)} mm; v mean "
+            f"{_number(metrics['v_mean_mm_s'], 2)} mm/s (std {_number(metrics['v_std_mm_s'], 3)});"
+            f" {_number(metrics['real_time_factor'], 0)}x real time")
+    faults = metrics.get('faults')
+    if faults:
+        text += (f"; odometry: {faults['odometry_dropped']} samples dropped, latency "
+                 f"{faults['odometry_latency_s']:g} s, {faults['command_timeout_periods']} "
+                 'periods past the command timeout')
+    return text
+
+
+def handle_run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args)  # every parameter is checked before anything is written
+    out = args.out or default_run_dir('offline' if args.offline else 'ros')
+    if args.offline:
+        result = run_offline(scenario)
+        metrics = write_run(out, result, scenario)
+    else:
+        from twmr_sim.ros.graph import run_ros
+        metrics = run_ros(scenario, out, record=not args.no_bag, executor=args.executor)
+    print(summary(metrics))
+    print(f'outputs in {out}/')
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser(
+        'run', help='run a scenario (default: the paper) and write metrics, time series, bag',
+        description='Run plant, path and controller: through ROS on sim time in lockstep '
+                    '(default, recorded to DIR/bag), or offline without ROS (--offline).')
+    add_scenario_arguments(parser)
+    parser.add_argument('--offline', action='store_true', help='pure Python, no ROS graph')
+    parser.add_argument('--out', type=Path, default=None, metavar='DIR',
+                        help='output folder (default: runs/<time>-<mode>)')
+    parser.add_argument('--no-bag', action='store_true', help='ROS mode: do not record a bag')
+    parser.add_argument('--executor', choices=('single', 'events'), default='single',
+                        help='ROS mode: SingleThreadedExecutor (default) or the experimental '
+                             'EventsExecutor')
+    parser.set_defaults(handler=handle_run)

@@ -1,0 +1,221 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""The simulated plant: one robot's state and time, advanced under held torques.
+
+Safety: a frictionless plant under zero torque coasts forever, so a plant whose commands
+stop must do something: ``Plant.advance_without_command`` applies ``zero`` torque or
+``brake``, a motor-driver-like velocity loop that drives each wheel speed to zero with at most
+``brake_torque_nm`` (``twmr_sim.plant.watchdog`` decides when).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Mapping, Optional, Tuple
+
+from twmr_control.core.array_math import SCALAR
+from twmr_sim.plant.disturbance import Disturbance
+from twmr_control.core.dynamics import inertia_entries
+from twmr_sim.plant.dynamics import PlantCoefficients, State
+from twmr_control.core.errors import ParameterError
+from twmr_sim.errors import SimulationError
+from twmr_control.core.time import NS_PER_S
+from twmr_sim.plant.integrator import integrate_hold
+from twmr_control.core.pose import Pose2D
+from twmr_control.core.parameters import check_known, subtree
+from twmr_control.core.robot import RobotParameters
+from twmr_control.core.validation import choice, non_negative, positive
+TIMEOUT_ACTIONS = ('zero', 'brake')
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything the simulated plant needs.
+
+    Attributes:
+        robot: the true robot.
+        rate_hz: RK4 rate [Hz] (NOTES §5: 1 kHz).
+        initial_pose: start pose of M, at rest (Table 2: 0.22 m, 0.35 m, 30°).
+        disturbance: f(t).
+        torque_limit_nm: per-wheel actuator limit [N·m]; 0 = none.
+        wheel_friction: viscous wheel friction c_f [N·m·s/rad]; 0 = frictionless.
+    """
+
+    robot: RobotParameters
+    rate_hz: float = 1000.0
+    initial_pose: Pose2D = Pose2D(0.0, 0.0, 0.0)
+    disturbance: Disturbance = Disturbance()
+    torque_limit_nm: float = 0.0
+    wheel_friction: float = 0.0
+
+    def __post_init__(self) -> None:
+        positive('plant_node.rate_hz', self.rate_hz)
+        non_negative('plant_node.torque_limit_nm', self.torque_limit_nm)
+        non_negative('plant_node.wheel_friction', self.wheel_friction)
+        if NS_PER_S % round(NS_PER_S / self.rate_hz) or abs(
+                NS_PER_S / round(NS_PER_S / self.rate_hz) - self.rate_hz) > 1e-9:
+            raise ParameterError(f'plant_node.rate_hz: expected a rate with a whole number of '
+                                 f'nanoseconds per step, got {self.rate_hz:g}')
+
+    @property
+    def step_ns(self) -> int:
+        return round(NS_PER_S / self.rate_hz)
+
+
+
+class Plant:
+    """A single simulated robot: state, time, and one call to advance it.
+
+    Time is kept in integer nanoseconds so that stamps in the ROS graph and times in the
+    offline runner are the same numbers.
+    """
+
+    def __init__(self, config: PlantConfig) -> None:
+        self.config = config
+        self.coefficients = PlantCoefficients.from_robot(config.robot, config.wheel_friction)
+        self._step_ns = config.step_ns
+        self.reset()
+
+    def reset(self) -> None:
+        pose = self.config.initial_pose
+        self.state: State = (pose.x, pose.y, pose.phi, 0.0, 0.0, 0.0, 0.0)
+        self.t_ns = 0
+        self.applied_torque: Tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def t(self) -> float:
+        """Current time [s]."""
+        return self.t_ns * 1e-9
+
+    def limit(self, tau_r: float, tau_l: float) -> Tuple[float, float]:
+        """The torques the actuators deliver: clipped to ±torque_limit_nm when a limit is set."""
+        limit = self.config.torque_limit_nm
+        if limit > 0.0:
+            return (SCALAR.clip(tau_r, -limit, limit), SCALAR.clip(tau_l, -limit, limit))
+        return tau_r, tau_l
+
+    def advance(self, tau_r: float, tau_l: float, duration_ns: int,
+                step_ns: Optional[int] = None) -> State:
+        """Hold τ = [tau_r, tau_l] [N·m] for ``duration_ns`` and integrate (RK4).
+
+        ``duration_ns`` must be a whole number of plant steps.
+        """
+        step = self._step_ns if step_ns is None else step_ns
+        substeps, remainder = divmod(duration_ns, step)
+        if remainder:
+            raise ParameterError(f'plant: a hold of {duration_ns} ns is not a whole number of '
+                                 f'{step} ns steps (control period vs plant_node.rate_hz)')
+        self.applied_torque = self.limit(tau_r, tau_l)
+        self._integrate(*self.applied_torque, step, substeps)
+        return self.state
+
+    def _integrate(self, tau_r: float, tau_l: float, step_ns: int, substeps: int) -> None:
+        """``integrate_hold`` from the current state and time; refuses a state that is no
+        longer finite (huge torques make RK4 overflow, and cos(±inf) fails) with an error
+        that says when and under which torque, instead of carrying NaN on."""
+        duration_s = step_ns * substeps * 1e-9
+        try:
+            state = integrate_hold(self.state, tau_r, tau_l, self.t, step_ns * 1e-9, substeps,
+                                   self.coefficients, self.config.disturbance)
+        except (ValueError, OverflowError) as exc:  # math.cos(±inf) is a ValueError
+            raise self._diverged(tau_r, tau_l, duration_s) from exc
+        if not all(map(math.isfinite, state)):
+            raise self._diverged(tau_r, tau_l, duration_s)
+        self.state = state
+        self.t_ns += step_ns * substeps
+
+    def _diverged(self, tau_r: float, tau_l: float, duration_s: float) -> SimulationError:
+        return SimulationError(
+            f'plant: the state left the finite numbers between t = {self.t:.3f} s and '
+            f'{self.t + duration_s:.3f} s under wheel torques [{tau_r:.6g}, {tau_l:.6g}] N·m '
+            f'(from the state [{", ".join(f"{value:.6g}" for value in self.state)}]); torques '
+            f'this large are beyond the simulation: bound them with plant_node.torque_limit_nm')
+
+    @property
+    def brake_gain(self) -> float:
+        """Gain k [N·m·s/rad] of the brake τ = −clip(k η, ±brake_torque_nm), per wheel.
+
+        The brake torque is recomputed at every plant step h (a motor driver's velocity
+        loop runs much faster than the 100 Hz controller) and held over that step. Without
+        Coriolis and disturbance, M̄ η̇ = τ (Eq. 12), so one held step gives
+        η⁺ = (I − h k M̄⁻¹) η, with eigenvalues 1 − h k/μ_i (μ_i the eigenvalues of M̄,
+        a ± c for M̄ = [[a, c], [c, a]]). No eigenvalue changes sign, i.e. no wheel speed
+        overshoots zero and chatters, iff h k < μ_min; k = μ_min / (2h) halves the fast mode
+        each step and damps the slow one by 1 − μ_min/(2 μ_max) per step (Table 1 at 1 kHz:
+        k ≈ 251 N·m·s/rad, slow time constant ≈ 8 ms). Recomputed once per hold instead
+        (h = 10 ms) the same bound gives a ten times softer brake.
+        """
+        a, c, _, _ = inertia_entries(self.config.robot)
+        return (a - abs(c)) / (2.0 * self._step_ns * 1e-9)
+
+    def timeout_torque(self, action: str, brake_torque_nm: float) -> Tuple[float, float]:
+        """The wheel torques [N·m] the timeout ``action`` applies at the current state.
+
+        ``zero``: (0, 0). ``brake``: τ_i = −clip(k η_i, ±brake_torque_nm) with η = T z
+        (Eq. 6) the true wheel speeds and k = ``brake_gain``; then the actuator limit.
+        """
+        if action == 'zero':
+            return 0.0, 0.0
+        _, _, _, v, omega = self.state[:5]
+        r, b = self.config.robot.r, self.config.robot.b
+        k, limit = self.brake_gain, brake_torque_nm
+        clip = SCALAR.clip
+        return self.limit(clip(-k * (v + b * omega) / r, -limit, limit),
+                          clip(-k * (v - b * omega) / r, -limit, limit))
+
+    def advance_without_command(self, duration_ns: int, action: str = 'brake',
+                                brake_torque_nm: float = 20.0) -> State:
+        """Integrate ``duration_ns`` with no valid command: the timeout ``action``.
+
+        ``zero`` holds τ = 0 (a frictionless plant then coasts). ``brake`` recomputes
+        ``timeout_torque`` at every plant step (see ``brake_gain`` for why per step), so the
+        wheels stop without chatter; against a constant disturbance f a pure velocity brake
+        leaves a small creep speed η = M̄ T f / k, and with |M̄ T f| > brake_torque_nm it
+        cannot hold at all. Afterwards ``applied_torque`` is the mean torque of the interval.
+
+        Args:
+            duration_ns: a whole number of plant steps [ns].
+            action: ``zero`` or ``brake``.
+            brake_torque_nm: largest braking torque per wheel [N·m].
+        """
+        choice('plant_node.timeout_action', action, TIMEOUT_ACTIONS)
+        step = self._step_ns
+        substeps, remainder = divmod(duration_ns, step)
+        if remainder:
+            raise ParameterError(f'plant: a hold of {duration_ns} ns is not a whole number of '
+                                 f'{step} ns steps (plant_node.rate_hz)')
+        if action == 'zero' or substeps == 0:
+            return self.advance(0.0, 0.0, duration_ns)
+        sum_r = sum_l = 0.0
+        for _ in range(substeps):
+            tau_r, tau_l = self.timeout_torque(action, brake_torque_nm)
+            sum_r, sum_l = sum_r + tau_r, sum_l + tau_l
+            self._integrate(tau_r, tau_l, step, 1)
+        self.applied_torque = (sum_r / substeps, sum_l / substeps)
+        return self.state
+
+
+
+PLANT_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'rate_hz', 'torque_limit_nm',
+                    'wheel_friction', 'robot.*', 'initial_pose.*', 'disturbance.*')
+
+
+def plant_config_from_parameters(flat: Mapping[str, Any]) -> PlantConfig:
+    """PlantConfig from the plant node's parameters (dotted names, as in config/paper.yaml)."""
+    check_known(flat, PLANT_PARAMETERS + PLANT_NODE_PARAMETERS, 'plant_node')
+    return PlantConfig(
+        robot=RobotParameters.from_mapping(subtree(flat, 'robot'), 'plant_node.robot'),
+        rate_hz=positive('plant_node.rate_hz', flat.get('rate_hz', 1000.0)),
+        initial_pose=Pose2D.from_mapping(subtree(flat, 'initial_pose'), 'plant_node.initial_pose'),
+        disturbance=Disturbance.from_mapping(subtree(flat, 'disturbance'),
+                                             'plant_node.disturbance'),
+        torque_limit_nm=non_negative('plant_node.torque_limit_nm',
+                                     flat.get('torque_limit_nm', 0.0)),
+        wheel_friction=non_negative('plant_node.wheel_friction', flat.get('wheel_friction', 0.0)),
+    )
+
+
+# Parameters only the ROS plant node has (the node declares and validates them).
+PLANT_NODE_PARAMETERS = ('lockstep', 'real_time_factor', 'command_timeout_s', 'timeout_action',
+                         'brake_torque_nm', 'odom_noise.*', 'odom_latency_s', 'odom_dropout',
+                         'seed', 'frame_id', 'child_frame_id', 'duration_s')

@@ -1,0 +1,283 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``plant_node``: the simulated robot. Integrates ``Plant`` and publishes what a robot
+driver would, plus the truth and the simulation clock.
+
+Topics (relative names):
+    wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m]
+    odom (nav_msgs/Odometry, out)          pose of M in odom, twist in base_link; stamp = time
+                                           of the measurement (``OdometryChannel``: noise,
+                                           latency and dropout when configured)
+    ground_truth (nav_msgs/Odometry, out)  the true state, every control period
+    joint_states (sensor_msgs/JointState, out)  right/left_wheel_joint: angle, speed, torque
+    /clock (rosgraph_msgs/Clock, out)      sim time
+
+Lockstep (default): publish the state at t_k, wait for exactly one torque reply, integrate to
+t_(k+1), repeat — deterministic and as fast as the graph allows. It starts once ``odom`` has
+a subscriber and ``wheel_torques`` a publisher, never advances on its own, and says so once a
+second while it waits. When no odometry goes out at t_k (dropped, or not yet old enough for
+the latency) no reply can come, so it advances at once. Free-running: steps on a steady timer at
+``real_time_factor`` and reads ``wheel_torques`` best effort (``twmr_control.ros.node.CONTROL_QOS``): a
+motor driver applies the newest command, never a late one. In both modes the motor driver's
+``CommandWatchdog`` holds the last command for ``command_timeout_s`` of sim time, then applies
+``timeout_action`` (``brake`` to standstill with at most ``brake_torque_nm``, or ``zero``).
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Callable, Dict, List, Optional, Tuple
+
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from twmr_sim.plant.dynamics import State
+from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_sim.plant.odometry import OdometryChannel, odometry_faults_from_parameters
+from twmr_sim.plant.watchdog import (
+    check_command_timeout,
+    CommandWatchdog,
+    watchdog_config_from_parameters,
+    WatchdogConfig,
+)
+from twmr_sim.plant.simulator import Plant, plant_config_from_parameters
+from twmr_control.core.time import period_ns
+from twmr_control.ros.node import (
+    CONTROL_QOS,
+    declare_all,
+    packaged_defaults,
+    ParamInfo,
+    run_node,
+    STREAM_QOS,
+    TwmrNode,
+)
+from twmr_control.ros.conversions import fill_odometry, ns_to_stamp
+from twmr_control.core.validation import non_negative, positive
+
+WATCHDOG = WatchdogConfig()
+NODE_DEFAULTS: Dict[str, Any] = {
+    'lockstep': True, 'real_time_factor': 1.0, 'command_timeout_s': WATCHDOG.command_timeout_s,
+    'timeout_action': WATCHDOG.timeout_action, 'brake_torque_nm': WATCHDOG.brake_torque_nm,
+    'odom_noise.position_m': 0.0,
+    'odom_noise.heading_rad': 0.0, 'odom_noise.wheel_speed_rad_s': 0.0,
+    'odom_latency_s': 0.0, 'odom_dropout': 0.0, 'seed': 0, 'frame_id': 'odom',
+    'child_frame_id': 'base_link', 'duration_s': 0.0,
+}
+PARAMETERS = {
+    'control_rate_hz': ParamInfo('control period the plant holds each torque [Hz]',
+                                 1.0, 10000.0, read_only=True),
+    'rate_hz': ParamInfo('RK4 integration rate [Hz]', 1.0, 1.0e6, read_only=True),
+    'robot.*': ParamInfo('true robot parameter (Table 1), SI units', -100.0, 10000.0,
+                         read_only=True),
+    'initial_pose.*': ParamInfo('start pose of M: x, y [m], phi_deg [deg]; at rest',
+                                -1e6, 1e6, read_only=True),
+    'disturbance.kind': ParamInfo('none | constant | sinusoid | step', read_only=True),
+    'disturbance.*': ParamInfo('disturbance f(t) [m/s², rad/s²] (see twmr_sim.disturbance)',
+                               -1e6, 1e6, read_only=True),
+    'torque_limit_nm': ParamInfo('actuator limit per wheel [N·m], 0 = none', 0.0, 1e4,
+                                 read_only=True),
+    'wheel_friction': ParamInfo('viscous wheel friction [N·m·s/rad]', 0.0, 1e4,
+                                read_only=True),
+    'lockstep': ParamInfo('wait for one torque reply per control period', read_only=True),
+    'real_time_factor': ParamInfo('free-running: sim seconds per wall second', 1e-3, 1e3,
+                                  read_only=True),
+    'command_timeout_s': ParamInfo('hold the last command this long [s] (sim time); 0 = '
+                                   'forever', 0.0, 3600.0, read_only=True),
+    'timeout_action': ParamInfo('brake | zero: what the motor driver does on timeout',
+                                read_only=True),
+    'brake_torque_nm': ParamInfo('largest braking torque per wheel [N·m]', 1e-6, 1e4,
+                                 read_only=True),
+    'odom_noise.*': ParamInfo('odometry noise σ: position_m [m], heading_rad [rad], '
+                              'wheel_speed_rad_s [rad/s]', 0.0, 1e3, read_only=True),
+    'odom_latency_s': ParamInfo('odometry latency [s] (whole control periods)', 0.0, 60.0,
+                                read_only=True),
+    'odom_dropout': ParamInfo('probability that an odometry sample is lost', 0.0, 1.0,
+                              read_only=True),
+    'seed': ParamInfo('seed of the odometry noise and dropout', 0, 2 ** 62, read_only=True),
+    'duration_s': ParamInfo('stop advancing at this sim time [s]; 0 = run forever', 0.0, 1e9,
+                            read_only=True),
+    'frame_id': ParamInfo('odometry frame', read_only=True),
+    'child_frame_id': ParamInfo('body frame', read_only=True),
+}
+WAIT_REPORT_S = 1.0
+StepListener = Callable[[int, State, Tuple[float, float]], None]
+
+
+class PlantNode(TwmrNode):
+    """Thin ROS wrapper around ``Plant``, ``CommandWatchdog`` and ``OdometryChannel``."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('plant_node', **kwargs)
+        flat = declare_all(self, packaged_defaults('plant_node', NODE_DEFAULTS), PARAMETERS)
+        try:
+            self.plant = Plant(plant_config_from_parameters(flat))
+            self._period_ns = period_ns(flat['control_rate_hz'], 'plant_node.control_rate_hz')
+            if self._period_ns % self.plant.config.step_ns:
+                raise ParameterError('plant_node.control_rate_hz: the control period must be '
+                                     'a whole number of plant steps (rate_hz)')
+            watchdog = watchdog_config_from_parameters(flat)
+            check_command_timeout(watchdog, self._period_ns)
+            self.watchdog = CommandWatchdog(self.plant, watchdog)
+            self.channel = OdometryChannel(odometry_faults_from_parameters(flat),
+                                           self._period_ns, self.plant.config.robot)
+            self._lockstep = bool(flat['lockstep'])
+            rtf = positive('plant_node.real_time_factor', flat['real_time_factor'])
+            self._end_ns = round(1e9 * non_negative('plant_node.duration_s', flat['duration_s']))
+        except ParameterError as exc:
+            raise TwmrError(str(exc)) from None
+
+        reliable = STREAM_QOS
+        self._clock_pub = self.publisher(ClockMsg, '/clock', reliable)
+        self._odom_pub = self.publisher(Odometry, 'odom', reliable)
+        self._truth_pub = self.publisher(Odometry, 'ground_truth', reliable)
+        self._joints_pub = self.publisher(JointState, 'joint_states', reliable)
+        # lockstep: every reply matters (and none can be stale: the plant waits for it);
+        # free-running: the motor driver applies the newest command, never one held back
+        # behind a lost one (twmr_control.ros.node.CONTROL_QOS)
+        self._torque_sub = self.subscription(Float64MultiArray, 'wheel_torques',
+                                             self._on_torque,
+                                             reliable if self._lockstep else CONTROL_QOS)
+        self._clock_msg = ClockMsg()
+        self._odom_msg = Odometry()
+        self._truth_msg = Odometry()
+        for msg in (self._odom_msg, self._truth_msg):
+            msg.header.frame_id = str(flat['frame_id'])
+            msg.child_frame_id = str(flat['child_frame_id'])
+        self._joints_msg = JointState()
+        self._joints_msg.name = ['right_wheel_joint', 'left_wheel_joint']
+
+        self.refused_commands = 0
+        self.steps = 0
+        self.published = 0       # states on /clock, ground_truth and joint_states
+        self.published_odom = 0  # odometry messages (fewer with dropout or latency)
+        self.done = False        # duration_s reached and its last step reported
+        self._waiting_since: Optional[float] = None
+        self._started = False
+        self._last_warning = -math.inf
+        # In-process observers (``twmr run``): f(t_ns, true state, torque in force from t_ns)
+        # once per control period, when that torque is decided.
+        self.step_listeners: List[StepListener] = []
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(WAIT_REPORT_S, self._report_waiting, clock=steady)
+        if self._lockstep:
+            self._start_timer = self.create_timer(0.02, self._start_when_connected, clock=steady)
+        else:
+            self.create_timer(self._period_ns * 1e-9 / rtf, self._free_running_step, clock=steady)
+            self._publish_state()
+
+    @property
+    def finished(self) -> bool:
+        """True once ``duration_s`` (if set) is reached: the plant then stays where it is."""
+        return 0 < self._end_ns <= self.plant.t_ns
+
+    # ------------------------------------------------------------ publishing
+    def _publish_state(self) -> bool:
+        """Publish the state at the plant's time; True when odometry went out with it."""
+        t_ns = self.plant.t_ns
+        x, y, phi, v, omega, theta_r, theta_l = state = self.plant.state
+        ns_to_stamp(self._clock_msg.clock, t_ns)
+        self._clock_pub.publish(self._clock_msg)
+        self._truth_pub.publish(fill_odometry(self._truth_msg, t_ns, x, y, phi, v, omega))
+        joints = self._joints_msg
+        ns_to_stamp(joints.header.stamp, t_ns)
+        robot = self.plant.config.robot
+        joints.position = [theta_r, theta_l]
+        joints.velocity = [(v + robot.b * omega) / robot.r, (v - robot.b * omega) / robot.r]
+        joints.effort = list(self.plant.applied_torque)
+        self._joints_pub.publish(joints)
+        self.published += 1
+        measurement = self.channel.measure(t_ns, state)
+        if measurement is None:
+            return False
+        stamp_ns, (x, y, phi, v, omega) = measurement[0], measurement[1][:5]
+        self._odom_pub.publish(fill_odometry(self._odom_msg, stamp_ns, x, y, phi, v, omega))
+        self.published_odom += 1
+        self._waiting_since = time.monotonic()
+        return True
+
+    def _step(self, command: Optional[Tuple[float, float]]) -> bool:
+        """Take ``command`` (None: none arrived), report the torque in force from now,
+        advance one control period under the watchdog and publish; True when odometry went
+        out (so a reply is due)."""
+        if command is not None:
+            self.watchdog.command(*command)
+        torque = self.watchdog.torque()
+        for listener in self.step_listeners:
+            listener(self.plant.t_ns, self.plant.state, torque)
+        if self.finished:
+            self.done = True
+            return False
+        self.watchdog.advance(self._period_ns)
+        self.steps += 1
+        return self._publish_state()
+
+    def _run_until_reply_due(self, published: bool) -> None:
+        """Lockstep: with no odometry out, no reply can come, so keep stepping."""
+        while not published and not self.done:
+            published = self._step(None)
+
+    def _start_when_connected(self) -> None:
+        if self._started:
+            return
+        if (self._odom_pub.get_subscription_count() < 1
+                or self.count_publishers(self._torque_sub.topic_name) < 1):
+            return
+        self._started = True
+        self._start_timer.cancel()
+        self._run_until_reply_due(self._publish_state())
+
+    def _report_waiting(self) -> None:
+        if not self._lockstep or self.done:
+            return
+        self._start_when_connected()
+        if not self._started:
+            self.get_logger().info(
+                f'lockstep: waiting for a subscriber on {self._odom_pub.topic_name} '
+                f'({self._odom_pub.get_subscription_count()} now) and a publisher on '
+                f'{self._torque_sub.topic_name} '
+                f'({self.count_publishers(self._torque_sub.topic_name)} now)')
+        elif self._waiting_since is not None and \
+                time.monotonic() - self._waiting_since >= WAIT_REPORT_S:
+            self.get_logger().info(f'lockstep: waiting for the wheel_torques reply to '
+                                   f't = {self.plant.t:.3f} s; not advancing')
+
+    # ------------------------------------------------------------ commands
+    def _valid_command(self, msg: Float64MultiArray) -> Optional[Tuple[float, float]]:
+        data = msg.data
+        if len(data) != 2 or not (math.isfinite(data[0]) and math.isfinite(data[1])):
+            self.refused_commands += 1
+            now = time.monotonic()
+            if now - self._last_warning >= 1.0:
+                self._last_warning = now
+                self.get_logger().warning(
+                    f'refused wheel_torques {list(data)!r}: expected 2 finite values '
+                    f'[tau_right, tau_left] in N·m ({self.refused_commands} refused so far)')
+            return None
+        return float(data[0]), float(data[1])
+
+    def _on_torque(self, msg: Float64MultiArray) -> None:
+        command = self._valid_command(msg)
+        if command is None:
+            return
+        if not self._lockstep:
+            self.watchdog.command(*command)
+            return
+        if self._waiting_since is None or self.done:
+            return  # not a reply to a published state
+        self._waiting_since = None
+        self._run_until_reply_due(self._step(command))
+
+    def _free_running_step(self) -> None:
+        if not self.done:
+            self._step(None)
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
