@@ -13,7 +13,7 @@
       l: 1.2                        # body length [m], footprint only
       m_c: 32.67                    # body mass [kg]
       m_w: 2.75                     # wheel mass [kg]
-      I_c: 17.85                    # body inertia about M [kg m^2]
+      I_c: 17.85                    # body inertia about its centre of mass C [kg m^2]
       I_w: 0.0135                   # wheel inertia about its axle [kg m^2]
       I_m: 0.0068                   # wheel inertia about a diameter [kg m^2]
 

@@ -61,14 +61,14 @@ import numpy as np
 import pytest
 
 from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, Side, VethPair
-from twmr_control.ros.controller_node import NODE_DEFAULTS as CONTROLLER_DEFAULTS
+from twmr_control.core.controller import CONTROLLER_SCHEMA
 from twmr_control.ros.controller_node import STATE_FIELDS
 from twmr_control.core.tracking import tracking_error
 from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
 from twmr_control.core.dynamics import inertia_matrix
 from twmr_control.ros.conversions import read_odometry, stamp_to_ns
 from twmr_control.core.parameters import load_parameters
-from twmr_sim.ros.plant_node import WATCHDOG
+from twmr_sim.plant.parameters import PLANT_SCHEMA
 from twmr_sim.analysis.report import replay
 from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
@@ -76,9 +76,9 @@ from twmr_sim.offline.scenario import Scenario
 TAG = 'part'
 PAPER = ['--params-file', 'config/paper.yaml']
 # The nodes' own defaults: the test shows what a user gets.
-COMMAND_TIMEOUT_S = WATCHDOG.command_timeout_s   # plant watchdog [s of sim time]
-BRAKE_TORQUE_NM = WATCHDOG.brake_torque_nm
-ODOM_TIMEOUT_S = CONTROLLER_DEFAULTS['odom_timeout_s']  # controller [s of wall time]
+COMMAND_TIMEOUT_S = PLANT_SCHEMA['command_timeout_s'].default   # plant watchdog [s of sim time]
+BRAKE_TORQUE_NM = PLANT_SCHEMA['brake_torque_nm'].default
+ODOM_TIMEOUT_S = CONTROLLER_SCHEMA['odom_timeout_s'].default  # controller [s of wall time]
 CUT_S = 3.0                  # link down at least this long, in wall and in sim time [s]
 # Run on this long after the restore [s of sim time]. With zero the robot has coasted metres
 # off at ~0.7 m/s, and the paper's unlimited-torque law answers with kN·m: the tests need

@@ -91,7 +91,7 @@ def test_scenario_carries_faults_and_watchdog():
     ('plant_node.brake_torque_nm=0.0', r'plant_node\.brake_torque_nm: expected a value > 0'),
     ('plant_node.odom_dropout=1.5', r'plant_node\.odom_dropout: expected a value <= 1'),
     ('plant_node.odom_noise.position_m=-1.0', r'plant_node\.odom_noise\.position_m'),
-    ('plant_node.odom_noise.velocity=1.0', r'plant_node\.odom_noise: unknown field'),
+    ('plant_node.odom_noise.velocity=1.0', r'plant_node: expected .*, got unknown parameter\(s\) odom_noise\.velocity'),
     ('plant_node.seed=1.5', r'plant_node\.seed: expected an integer'),
     ('plant_node.odom_latency_s=.nan', r'plant_node\.odom_latency_s: expected a finite'),
 ])
@@ -448,7 +448,7 @@ def test_brake_holds_against_a_disturbance_with_a_small_creep():
 
 def test_timeout_action_is_checked():
     plant = Plant(Scenario.load().plant)
-    with pytest.raises(ParameterError, match='plant_node.timeout_action'):
+    with pytest.raises(ParameterError, match='timeout_action'):
         plant.advance_without_command(10_000_000, 'coast')
     with pytest.raises(ParameterError, match='whole number'):
         plant.advance_without_command(1_500_000, 'brake')

@@ -265,7 +265,7 @@ def test_draws_depend_only_on_seed_name_and_index():
     ({'seed': -1}, r'seed: expected an integer >= 0'),
     ({'duration_s': -3.0}, r'duration_s'),
     ({'parameters': {'plant_node.robot.mc': {'uniform': [1.0, 2.0]}}},
-     r'parameters\.plant_node\.robot\.mc: .*unknown field\(s\) mc'),
+     r'parameters\.plant_node\.robot\.mc: .*unknown parameter\(s\) robot\.mc'),
     ({'parameters': {'plant.robot.m_c': {'uniform': [1.0, 2.0]}}},
      r'parameters\.plant\.robot\.m_c: expected NODE\.PARAM'),
     ({'parameters': {'plant_node.robot.m_c': {'uniform': [36.0, 30.0]}}},
@@ -288,7 +288,7 @@ def test_draws_depend_only_on_seed_name_and_index():
      r"parameters\.controller_node\.switching: 'sigmoid' is rejected"),
     ({'parameters': {}}, r'parameters: expected a mapping'),
     ({'set': {'controller_node.gains.C9': 1.0}},
-     r'set/base: controller_node\.gains: unknown gain\(s\) C9'),
+     r'set/base: controller_node: .*unknown parameter\(s\) gains\.C9'),
 ])
 def test_spec_errors_name_the_key(changes, message):
     with pytest.raises(ParameterError, match=message):

@@ -28,19 +28,22 @@ or on numpy arrays (a batch of variants).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, NamedTuple, Optional, Tuple
 
 from twmr_control.core.tracking import tracking_error, tracking_error_rate
 from twmr_control.core.array_math import SCALAR
 from twmr_control.core.dynamics import TorqueMap
-from twmr_control.core.errors import ParameterError
-from twmr_control.core.parameters import check_known, subtree
-from twmr_control.core.robot import RobotParameters
-from twmr_control.core.validation import choice, float_pair, non_negative, positive
+from twmr_control.core.parameters import subtree
+from twmr_control.core.robot import ROBOT_PARAMS, RobotParameters
+from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
 
 LAWS = ('ismc', 'computed_torque', 'computed_torque_high_gain')
 SWITCHING = ('sign', 'sat', 'tanh')
+
+
+REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
+ODOM_QOS = ('auto', 'reliable', 'best_effort')
 
 
 @dataclass(frozen=True)
@@ -54,29 +57,13 @@ class Gains:
     P: Tuple[float, float]
     K_v: Tuple[float, float]
 
-    @classmethod
-    def from_mapping(cls, values: Mapping[str, Any], prefix: str = 'gains') -> 'Gains':
-        names = ('C1', 'C2', 'C3', 'Q', 'P', 'K_v')
-        unknown = sorted(set(values) - set(names))
-        if unknown:
-            raise ParameterError(f'{prefix}: unknown gain(s) {", ".join(unknown)}; '
-                                 f'expected {", ".join(names)}')
-        missing = [name for name in names if name not in values]
-        if missing:
-            raise ParameterError(f'{prefix}: missing gain(s) {", ".join(missing)}')
-        return cls(
-            C1=positive(f'{prefix}.C1', values['C1']),
-            C2=positive(f'{prefix}.C2', values['C2']),
-            C3=positive(f'{prefix}.C3', values['C3']),
-            Q=float_pair(f'{prefix}.Q', values['Q'], minimum=0.0),
-            P=float_pair(f'{prefix}.P', values['P'], minimum=0.0),
-            K_v=float_pair(f'{prefix}.K_v', values['K_v'], minimum=0.0, strict_minimum=True),
-        )
-
 
 @dataclass(frozen=True)
 class ControllerConfig:
     """The controller: law, gains, the model it believes in, and actuator limits.
+
+    Built by ``controller_config_from_parameters``, which checks every value against
+    ``CONTROLLER_SCHEMA``; a batch builds it from stacked arrays of checked values.
 
     Attributes:
         gains: KC and ISMC gains.
@@ -100,53 +87,80 @@ class ControllerConfig:
     torque_map: Optional[TorqueMap] = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        choice('controller_node.law', self.law, LAWS)
-        choice('controller_node.switching', self.switching, SWITCHING)
-        positive('controller_node.boundary_layer', self.boundary_layer)
-        non_negative('controller_node.torque_limit_nm', self.torque_limit_nm)
-        positive('controller_node.rate_hz', self.rate_hz)
         if self.torque_map is None:  # a batch passes the stacked maps of its variants
             object.__setattr__(self, 'torque_map', TorqueMap.from_robot(self.model))
 
-    def boundary_layer_is_stable(self) -> bool:
-        """NOTES §4: a sampled boundary layer only works when Ts (Q + P/Φ) < 2."""
-        ts = 1.0 / self.rate_hz
-        return all(ts * (q + p / self.boundary_layer) < 2.0
-                   for q, p in zip(self.gains.Q, self.gains.P))
+
+_GAINS = (
+    Param('C1', 'double', FROM_CONFIG, 'KC gain on e1 (Eq. 18) [1/s]', 0.0, 1.0e6,
+          low_open=True),
+    Param('C2', 'double', FROM_CONFIG, 'KC gain on e2 (Eq. 18) [1/m^2]', 0.0, 1.0e6,
+          low_open=True),
+    Param('C3', 'double', FROM_CONFIG, 'KC gain on sin e3 (Eq. 18) [1/s]', 0.0, 1.0e6,
+          low_open=True),
+    Param('Q', 'double_array', FROM_CONFIG, 'ISMC gain diag(Q1, Q2) (Eq. 24) [1/s]', 0.0, 1.0e6,
+          size=2),
+    Param('P', 'double_array', FROM_CONFIG, 'ISMC switching gain diag(P1, P2) (Eq. 24) '
+          '[m/s^2, rad/s^2]', 0.0, 1.0e6, size=2),
+    Param('K_v', 'double_array', FROM_CONFIG, 'integral gain diag(K_v1, K_v2) (Eq. 21) [1/s]',
+          0.0, 1.0e6, low_open=True, size=2),
+)
+
+CONTROLLER_SCHEMA = Schema('controller_node', (
+    Param('control_rate_hz', 'double', FROM_CONFIG, 'nominal control rate [Hz]', 1.0, 10000.0,
+          read_only=True),
+    *group('robot', (replace(param, description='controller model: ' + param.description)
+                     for param in ROBOT_PARAMS)),
+    *group('model_scale', (Param(param.name, 'double', 1.0,
+                                 f'factor on the model\'s robot.{param.name} (mismatch studies)',
+                                 0.01, 100.0) for param in ROBOT_PARAMS)),
+    *group('gains', _GAINS),
+    Param('law', 'string', FROM_CONFIG, 'control law', choices=LAWS),
+    Param('switching', 'string', FROM_CONFIG, 'ISMC switching function sw(S)',
+          choices=SWITCHING),
+    Param('boundary_layer', 'double', FROM_CONFIG,
+          'boundary layer width Phi of sat / tanh [units of S]', 0.0, 1.0e3, low_open=True),
+    Param('torque_limit_nm', 'double', FROM_CONFIG, 'per-wheel torque limit [N m], 0 = none',
+          0.0, 1.0e4),
+    Param('odom_timeout_s', 'double', 0.5,
+          'no odometry this long (steady clock): zero torque, integral frozen [s]', 0.001,
+          3600.0),
+    Param('reference_sync', 'string', 'auto', 'pairing of odometry and reference: exact waits '
+          'for the reference of each stamp, extrapolate carries the latest; auto = exact under '
+          'sim time', choices=REFERENCE_SYNC),
+    Param('reference_timeout_s', 'double', 0.2,
+          'exact sync: longest wait for the reference of a stamp [s]', 0.0, 60.0),
+    Param('reference_max_gap_s', 'double', 10.0,
+          'longest time a reference is carried forward or back to an odometry stamp [s]',
+          1.0e-3, 3600.0),
+    Param('odom_qos', 'string', 'auto', 'how odom is read: auto = reliable under exact sync, '
+          'else best effort', choices=ODOM_QOS),
+))
 
 
-CONTROLLER_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'robot.*', 'model_scale.*', 'gains.*',
-                         'law', 'switching', 'boundary_layer', 'torque_limit_nm')
-# Parameters only the ROS controller node has.
-CONTROLLER_NODE_PARAMETERS = ('odom_timeout_s', 'reference_sync', 'reference_timeout_s',
-                              'reference_max_gap_s', 'odom_qos')
-
-
-def controller_config_from_parameters(flat: Mapping[str, Any]) -> ControllerConfig:
+def controller_config_from_parameters(flat: Mapping[str, Any],
+                                      prefix: str = 'controller_node') -> ControllerConfig:
     """ControllerConfig from the controller node's parameters (as in config/paper.yaml).
 
-    The controller's model is ``robot.*`` with ``model_scale.*`` factors applied.
+    Args:
+        flat: Dotted names to values; checked against ``CONTROLLER_SCHEMA``.
+        prefix: What parameter names are reported under (the node's name).
+
+    Returns:
+        The configuration; the model is ``robot.*`` with the ``model_scale.*`` factors.
+
+    Raises:
+        ParameterError: An unknown, missing or bad parameter, named ``PREFIX.NAME``.
     """
-    check_known(flat, CONTROLLER_PARAMETERS + CONTROLLER_NODE_PARAMETERS, 'controller_node')
-    model = RobotParameters.from_mapping(subtree(flat, 'robot'), 'controller_node.robot')
-    scale = {name: positive(f'controller_node.model_scale.{name}', factor)
-             for name, factor in subtree(flat, 'model_scale').items()}
-    try:
-        model = model.scaled(**scale)
-    except TypeError:
-        raise ParameterError(f'controller_node.model_scale: unknown field(s) in {sorted(scale)}; '
-                             'expected names of robot fields') from None
+    values = CONTROLLER_SCHEMA.check(flat, prefix)
+    model = RobotParameters(**subtree(values, 'robot')).scaled(**subtree(values, 'model_scale'))
+    gains = subtree(values, 'gains')
     return ControllerConfig(
-        gains=Gains.from_mapping(subtree(flat, 'gains'), 'controller_node.gains'),
-        model=model,
-        law=str(flat.get('law', 'ismc')),
-        switching=str(flat.get('switching', 'sign')),
-        boundary_layer=positive('controller_node.boundary_layer',
-                                flat.get('boundary_layer', 0.01)),
-        torque_limit_nm=non_negative('controller_node.torque_limit_nm',
-                                     flat.get('torque_limit_nm', 0.0)),
-        rate_hz=positive('controller_node.control_rate_hz', flat.get('control_rate_hz', 100.0)),
-    )
+        gains=Gains(C1=gains['C1'], C2=gains['C2'], C3=gains['C3'], Q=tuple(gains['Q']),
+                    P=tuple(gains['P']), K_v=tuple(gains['K_v'])),
+        model=model, law=values['law'], switching=values['switching'],
+        boundary_layer=values['boundary_layer'], torque_limit_nm=values['torque_limit_nm'],
+        rate_hz=values['control_rate_hz'])
 
 
 class ControlOutput(NamedTuple):

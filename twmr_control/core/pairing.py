@@ -101,21 +101,35 @@ class OdometryPairing:
         return None
 
     def add_odometry(self, odometry: Odometry, now_s: float) -> Optional[Pair]:
-        """An odometry message received at ``now_s`` (a monotonic clock [s]).
+        """``accept`` then ``match``: an odometry message received at ``now_s`` [s].
 
         Returns:
             The pair to compute now, or None (dropped, or waiting for its reference).
         """
+        return self.match(odometry, now_s) if self.accept(odometry) else None
+
+    def accept(self, odometry: Odometry) -> bool:
+        """Whether an odometry message is finite and newer than the last one computed; a
+        message that is not is dropped and counted."""
         t_ns = odometry.t_ns
         if not all(map(math.isfinite, odometry[1:])):
             self.dropped_nonfinite += 1
             self.notice('nonfinite', f'dropped odometry with non-finite values at t = '
                                      f'{t_ns * 1e-9:.3f} s ({self.dropped_nonfinite} so far)')
-            return None
+            return False
         if self.last_stamp_ns is not None and t_ns <= self.last_stamp_ns:
             self._drop_stale(t_ns, f'not newer than {self.last_stamp_ns * 1e-9:.3f} s')
-            return None
-        if self.exact and not self.references.has(t_ns):
+            return False
+        return True
+
+    def match(self, odometry: Odometry, now_s: float) -> Optional[Pair]:
+        """An accepted odometry message received at ``now_s`` (a monotonic clock [s]).
+
+        Returns:
+            The pair to compute now, or None (waiting for its reference, or dropped as
+            older than the one waiting).
+        """
+        if self.exact and not self.references.has(odometry.t_ns):
             self._wait(odometry, now_s)
             return None
         return self._pair(odometry, now_s)

@@ -132,19 +132,6 @@ def load_parameters(config: Optional[Path] = None, overrides: Iterable[str] = ()
     return apply_overrides(read_parameter_file(config or paper_config_path()), overrides)
 
 
-def check_known(flat: Mapping[str, Any], known: Iterable[str], node: str) -> None:
-    """Refuse parameter names ``node`` does not have (typos would otherwise pass silently).
-
-    ``known`` holds full names and ``prefix.*`` groups.
-    """
-    exact = {name for name in known if not name.endswith('.*')}
-    groups = tuple(name[:-1] for name in known if name.endswith('.*'))
-    unknown = sorted(name for name in flat
-                     if name not in exact and not name.startswith(groups))
-    if unknown:
-        raise ParameterError(f'{node}: unknown parameter(s) {", ".join(unknown)}')
-
-
 def unflatten(flat: Mapping[str, Any]) -> Dict[str, Any]:
     """``{'robot.b': 1}`` → ``{'robot': {'b': 1}}`` (inverse of ``flatten``)."""
     tree: Dict[str, Any] = {}

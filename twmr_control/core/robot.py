@@ -3,11 +3,28 @@
 """The robot's physical parameters (paper Table 1) as one validated, immutable record."""
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Any, Mapping
 
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.validation import finite_float, non_negative, positive
+from twmr_control.core.schema import FROM_CONFIG, Param
+
+# The fields of RobotParameters, as parameters (under ``robot.`` in a node's schema).
+ROBOT_PARAMS = (
+    Param('b', 'double', FROM_CONFIG, 'half the distance between the wheels [m]', 0.0,
+          low_open=True),
+    Param('r', 'double', FROM_CONFIG, 'wheel radius [m]', 0.0, low_open=True),
+    Param('d', 'double', FROM_CONFIG, 'axle midpoint M forward to the centre of mass C [m]'),
+    Param('l', 'double', FROM_CONFIG, 'body length [m] (footprint only)', 0.0, low_open=True),
+    Param('m_c', 'double', FROM_CONFIG, 'body mass [kg]', 0.0, low_open=True),
+    Param('m_w', 'double', FROM_CONFIG, 'mass of each driving wheel [kg]', 0.0),
+    Param('I_c', 'double', FROM_CONFIG,
+          'body inertia about the vertical axis through its centre of mass C [kg m^2]', 0.0,
+          low_open=True),
+    Param('I_w', 'double', FROM_CONFIG, 'wheel inertia about its axle [kg m^2]', 0.0,
+          low_open=True),
+    Param('I_m', 'double', FROM_CONFIG, 'wheel inertia about a wheel diameter [kg m^2]', 0.0),
+)
 
 
 @dataclass(frozen=True)
@@ -22,7 +39,8 @@ class RobotParameters:
         l: body length [m]; footprint only, not in the dynamics.
         m_c: body mass [kg].
         m_w: mass of each driving wheel [kg].
-        I_c: body inertia about the vertical axis through M [kg·m²].
+        I_c: body inertia about the vertical axis through its centre of mass C [kg·m²]
+           (NOTES §5: Eq. 12 adds the parallel-axis term m_c d² itself).
         I_w: wheel inertia about its axle [kg·m²].
         I_m: wheel inertia about a wheel diameter [kg·m²].
     """
@@ -38,11 +56,8 @@ class RobotParameters:
     I_m: float
 
     def __post_init__(self) -> None:
-        for name in ('b', 'r', 'l', 'm_c', 'I_c', 'I_w'):
-            object.__setattr__(self, name, positive(f'robot.{name}', getattr(self, name)))
-        for name in ('m_w', 'I_m'):
-            object.__setattr__(self, name, non_negative(f'robot.{name}', getattr(self, name)))
-        object.__setattr__(self, 'd', finite_float('robot.d', self.d))
+        for param in ROBOT_PARAMS:
+            object.__setattr__(self, param.name, param.check(getattr(self, param.name), 'robot'))
 
     @property
     def mass(self) -> float:
@@ -58,18 +73,17 @@ class RobotParameters:
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any], prefix: str = 'robot') -> 'RobotParameters':
         """Build from ``{'b': …, 'r': …}``; a missing or unknown key is named in the error."""
-        names = [f.name for f in fields(cls)]
+        names = [param.name for param in ROBOT_PARAMS]
         unknown = sorted(set(values) - set(names))
         if unknown:
-            raise ParameterError(f'{prefix}: unknown field(s) {", ".join(unknown)}; '
-                                 f'expected {", ".join(names)}')
+            raise ParameterError(f'{prefix}: expected the fields {", ".join(names)}, got '
+                                 f'unknown field(s) {", ".join(unknown)}')
         missing = [name for name in names if name not in values]
         if missing:
-            raise ParameterError(f'{prefix}: missing field(s) {", ".join(missing)}')
-        try:
-            return cls(**{name: values[name] for name in names})
-        except ParameterError as exc:
-            raise ParameterError(str(exc).replace('robot.', f'{prefix}.', 1)) from None
+            raise ParameterError(f'{prefix}: expected the fields {", ".join(names)}, got no '
+                                 f'{", ".join(missing)}')
+        return cls(**{param.name: param.check(values[param.name], prefix)
+                      for param in ROBOT_PARAMS})
 
     def scaled(self, **factors: float) -> 'RobotParameters':
         """A copy with some fields multiplied, e.g. ``scaled(m_c=1.3)`` for a mismatch study."""

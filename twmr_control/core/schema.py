@@ -170,6 +170,25 @@ class Schema:
                 values[param.name] = param.default
         return values
 
+    def pick(self, flat: Mapping[str, Any], names: Iterable[str],
+             prefix: Optional[str] = None) -> Dict[str, Any]:
+        """Check only ``names`` of a partial parameter set; absent ones take their default.
+
+        Raises:
+            ParameterError: A bad value, or an absent ``FROM_CONFIG`` parameter.
+        """
+        prefix = prefix or self.node
+        values = {}
+        for name in names:
+            param = self._params[name]
+            if name in flat:
+                values[name] = param.check(flat[name], prefix)
+            elif param.default is FROM_CONFIG:
+                raise ParameterError(f'{prefix}.{name}: expected a value, got none')
+            else:
+                values[name] = param.default
+        return values
+
 
 def group(prefix: str, params: Iterable[Param]) -> Tuple[Param, ...]:
     """The ``params`` with ``prefix.`` before their names (``robot`` + ``b`` → ``robot.b``)."""

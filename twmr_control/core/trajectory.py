@@ -12,13 +12,15 @@ Before t = 0 the reference rests at the start; after the end it rests at the end
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Any, List, Mapping, NamedTuple, Sequence, Tuple
 
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.parameters import check_known, subtree
+from twmr_control.core.parameters import subtree
 from twmr_control.core.pose import Pose2D
+from twmr_control.core.robot import ROBOT_PARAMS
+from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
 from twmr_control.core.validation import positive
 
 
@@ -70,9 +72,9 @@ class Trajectory:
     segments: Tuple[Segment, ...]
 
     def __post_init__(self) -> None:
-        positive('path_node.speed_mps', self.speed)
+        positive('Trajectory.speed', self.speed)
         if not self.segments:
-            raise ParameterError('path_node.segments: expected at least one segment, got none')
+            raise ParameterError('Trajectory.segments: expected at least one segment, got none')
         starts: List[Tuple[float, float, float]] = []
         arc_starts: List[float] = []
         x, y, phi, s = self.start.x, self.start.y, self.start.phi, 0.0
@@ -86,8 +88,10 @@ class Trajectory:
         object.__setattr__(self, '_end', ReferencePoint(x, y, phi, 0.0, 0.0))
 
     @classmethod
-    def from_strings(cls, start: Pose2D, speed: float, segments: Sequence[str]) -> 'Trajectory':
-        return cls(start, speed, tuple(Segment.parse(text, f'path_node.segments[{i}]')
+    def from_strings(cls, start: Pose2D, speed: float, segments: Sequence[str],
+                     name: str = 'segments') -> 'Trajectory':
+        """From segment strings; ``name`` is what a bad one is reported as (``NAME[i]``)."""
+        return cls(start, speed, tuple(Segment.parse(text, f'{name}[{i}]')
                                        for i, text in enumerate(segments)))
 
     @property
@@ -137,17 +141,39 @@ def _advance(x: float, y: float, phi: float, curvature: float,
             end_phi)
 
 
-PATH_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'robot.*', 'start.*', 'speed_mps',
-                   'segments', 'frame_id', 'path_spacing_m', 'hold_on_controller_timeout')
+PATH_SCHEMA = Schema('path_node', (
+    Param('control_rate_hz', 'double', FROM_CONFIG, 'reference publishing rate [Hz]', 1.0,
+          10000.0, read_only=True),
+    *group('robot', (replace(param, description='(not used by the path) ' + param.description,
+                             read_only=True) for param in ROBOT_PARAMS)),
+    Param('start.x', 'double', FROM_CONFIG, 'start of R: x [m]', read_only=True),
+    Param('start.y', 'double', FROM_CONFIG, 'start of R: y [m]', read_only=True),
+    Param('start.phi_deg', 'double', FROM_CONFIG, 'start heading of R [deg]', read_only=True),
+    Param('speed_mps', 'double', FROM_CONFIG, 'constant reference speed v_r [m/s]', 0.0, 100.0,
+          low_open=True, read_only=True),
+    Param('segments', 'string_array', FROM_CONFIG, 'the path: "line LENGTH_M" or "arc RADIUS_M '
+          'ANGLE_DEG" (left > 0)', read_only=True),
+    Param('frame_id', 'string', 'odom', 'frame of the reference and the path', read_only=True),
+    Param('path_spacing_m', 'double', 0.05, 'spacing of the poses in nav_msgs/Path [m]', 1e-4,
+          100.0, read_only=True),
+    Param('hold_on_controller_timeout', 'bool', True, 'hold the trajectory while the '
+          'controller reports no odometry (controller_node/active)', read_only=True),
+))
 
 
-def trajectory_from_parameters(flat: Mapping[str, Any]) -> Trajectory:
-    """The reference trajectory from the path node's parameters."""
-    check_known(flat, PATH_PARAMETERS, 'path_node')
-    segments = flat.get('segments')
-    if isinstance(segments, str) or not isinstance(segments, Sequence) or not segments:
-        raise ParameterError('path_node.segments: expected a list of "line LENGTH_M" / '
-                             f'"arc RADIUS_M ANGLE_DEG" strings, got {segments!r}')
-    return Trajectory.from_strings(
-        Pose2D.from_mapping(subtree(flat, 'start'), 'path_node.start'),
-        positive('path_node.speed_mps', flat.get('speed_mps')), segments)
+def trajectory_from_parameters(flat: Mapping[str, Any], prefix: str = 'path_node') -> Trajectory:
+    """The reference trajectory from the path node's parameters.
+
+    Args:
+        flat: Dotted names to values; checked against ``PATH_SCHEMA``.
+        prefix: What parameter names are reported under (the node's name).
+
+    Raises:
+        ParameterError: An unknown, missing or bad parameter, named ``PREFIX.NAME``.
+    """
+    values = PATH_SCHEMA.check(flat, prefix)
+    if not values['segments']:
+        raise ParameterError(f'{prefix}.segments: expected a list of "line LENGTH_M" / '
+                             '"arc RADIUS_M ANGLE_DEG" strings, got []')
+    return Trajectory.from_strings(Pose2D.from_mapping(subtree(values, 'start'), f'{prefix}.start'),
+                                   values['speed_mps'], values['segments'], f'{prefix}.segments')

@@ -3,13 +3,13 @@
 """What every node shares: QoS profiles, parameter declaration from one table, and ``main()``."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 import signal
 import sys
-from typing import Any, Callable, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
 import rclpy
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
@@ -20,13 +20,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from twmr_control.core.errors import TwmrError
-from twmr_control.core.parameters import (
-    Flat,
-    node_parameters,
-    read_parameter_file,
-    paper_config_path,
-)
+from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_control.core.parameters import (Flat, node_parameters, paper_config_path,
+                                          read_parameter_file)
+from twmr_control.core.schema import FROM_CONFIG, IMPLICIT, Param, Schema
 
 RCLError = rclpy_implementation.RCLError
 
@@ -81,31 +78,46 @@ class TwmrNode(Node):
 
 # ---------------------------------------------------------------- parameters
 
+_ROS_TYPES = {
+    'double': ParameterType.PARAMETER_DOUBLE, 'integer': ParameterType.PARAMETER_INTEGER,
+    'bool': ParameterType.PARAMETER_BOOL, 'string': ParameterType.PARAMETER_STRING,
+    'double_array': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'string_array': ParameterType.PARAMETER_STRING_ARRAY,
+}
+_EMPTY_ARRAYS = {'double_array': Parameter.Type.DOUBLE_ARRAY,
+                 'string_array': Parameter.Type.STRING_ARRAY}
+_INT64 = 2 ** 63 - 1
 
-@dataclass(frozen=True)
-class ParamInfo:
-    """How a parameter is declared: description, optional [low, high] range, read-only."""
 
-    description: str
-    low: Optional[float] = None
-    high: Optional[float] = None
-    read_only: bool = False
+def param_descriptor(param: Param) -> ParameterDescriptor:
+    """The ParameterDescriptor of a schema entry: type, description, read-only, range.
 
-
-def _info_for(name: str, table: Mapping[str, ParamInfo]) -> ParamInfo:
-    if name in table:
-        return table[name]
-    for key, info in table.items():  # 'robot.*' style groups
-        if key.endswith('.*') and name.startswith(key[:-1]):
-            return info
-    return ParamInfo(name)
+    A range is closed (ROS has no open bound, the schema's check refuses ``low`` itself when
+    ``low_open``) and has step 0 (no grid); a missing side is unbounded.
+    """
+    text = param.description
+    if param.choices:
+        text += ' (' + ' | '.join(param.choices) + ')'
+    result = ParameterDescriptor(description=text, read_only=param.read_only,
+                                 type=_ROS_TYPES[param.type])
+    if param.low is None and param.high is None:
+        return result
+    if param.type in ('double', 'double_array'):
+        result.floating_point_range = [FloatingPointRange(
+            from_value=-math.inf if param.low is None else float(param.low),
+            to_value=math.inf if param.high is None else float(param.high), step=0.0)]
+    elif param.type == 'integer':
+        result.integer_range = [IntegerRange(
+            from_value=-_INT64 if param.low is None else int(param.low),
+            to_value=_INT64 if param.high is None else int(param.high), step=0)]
+    return result
 
 
 def descriptor(description: str, kind: Optional[int] = None, *,
                float_range: Optional[Tuple[float, float]] = None,
                int_range: Optional[Tuple[int, int]] = None,
                read_only: bool = False) -> ParameterDescriptor:
-    """A ParameterDescriptor with an optional closed range (step 0: no grid)."""
+    """A ParameterDescriptor with an optional closed range (the bag nodes' form)."""
     result = ParameterDescriptor(description=description, read_only=read_only)
     if kind is not None:
         result.type = kind
@@ -118,46 +130,52 @@ def descriptor(description: str, kind: Optional[int] = None, *,
     return result
 
 
-def _descriptor(name: str, value: Any, info: ParamInfo) -> ParameterDescriptor:
-    bounds = None if info.low is None else (info.low, info.high)
-    is_int = isinstance(value, int) and not isinstance(value, bool)
-    return descriptor(info.description, read_only=info.read_only,
-                      float_range=bounds if isinstance(value, float) else None,
-                      int_range=bounds if is_int else None)  # type: ignore[arg-type]
+def packaged_config(schema: Schema) -> Flat:
+    """The node's section (with ``/**``) of the installed config/paper.yaml, read only when
+    the schema has ``FROM_CONFIG`` defaults."""
+    if all(param.default is not FROM_CONFIG for param in schema):
+        return {}
+    return node_parameters(read_parameter_file(paper_config_path()), schema.node)
 
 
-def packaged_defaults(node_name: str, extra: Mapping[str, Any]) -> Flat:
-    """A node's defaults: its section (and ``/**``) of the installed config/paper.yaml,
-    plus the node-only parameters in ``extra`` (not paper numbers)."""
-    flat = dict(extra)
-    flat.update(node_parameters(read_parameter_file(paper_config_path()), node_name))
-    flat.pop('use_sim_time', None)  # rclpy declares it itself
-    return flat
+def declare_schema(node: Node, schema: Schema,
+                   defaults: Optional[Mapping[str, Any]] = None) -> Flat:
+    """Declare every parameter of ``schema`` with its descriptor; return the checked values.
 
+    Args:
+        node: The node, whose ``--params-file`` and ``-p`` overrides apply.
+        schema: The node's parameters.
+        defaults: Defaults that replace the schema's (e.g. a constructor's arguments).
 
-def declare_all(node: Node, defaults: Mapping[str, Any],
-                table: Mapping[str, ParamInfo]) -> Flat:
-    """Declare every parameter (with descriptor) and return the values in force.
+    Returns:
+        Every parameter's value in force, checked by ``schema.check``.
 
-    Raises TwmrError with a one-line reason when an override from ``--params-file`` or
-    ``-p`` has the wrong type or is out of range.
+    Raises:
+        ParameterError: ``NODE.NAME: expected X, got Y`` for an override of the wrong type
+            or out of range, or an override of a parameter the node does not have.
     """
-    for name, value in defaults.items():
-        info = _info_for(name, table)
+    prefix = node.get_name()
+    values = schema.defaults(packaged_config(schema))
+    values.update(defaults or {})
+    # rclpy keeps the overrides nobody declares to itself: a typo must not pass silently
+    overrides = getattr(node, '_parameter_overrides', {})
+    for param in schema:
+        value = values[param.name]
+        initial = _EMPTY_ARRAYS[param.type] if param.type in _EMPTY_ARRAYS and not value \
+            else value
         try:
-            node.declare_parameter(name, value, _descriptor(name, value, info))
-        except InvalidParameterTypeException:
-            kind = type(value).__name__ if not isinstance(value, list) else 'array'
-            raise TwmrError(f'{node.get_name()}.{name}: expected a {kind} like {value!r}') \
-                from None
-        except (InvalidParameterValueException, ParameterException) as exc:
-            raise TwmrError(f'{node.get_name()}.{name}: {exc}'.splitlines()[0]) from None
-    # rclpy ignores overrides nobody declares; a typo in a parameter file must not pass.
-    unknown = sorted(set(getattr(node, '_parameter_overrides', {})) - set(defaults)
-                     - {'use_sim_time', 'start_type_description_service'})
+            node.declare_parameter(param.name, initial, param_descriptor(param))
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as exc:
+            given = overrides.get(param.name)
+            if given is not None:
+                param.check(given.value, prefix)  # raises in the project's own words
+            raise ParameterError(f'{prefix}.{param.name}: {exc}'.splitlines()[0]) from None
+    unknown = sorted(set(overrides) - set(schema.names) - IMPLICIT)
     if unknown:
-        raise TwmrError(f'{node.get_name()}: unknown parameter(s) {", ".join(unknown)}')
-    return current_values(node, defaults)
+        raise ParameterError(f'{prefix}: expected parameters of {schema.node}, got unknown '
+                             f'parameter(s) {", ".join(unknown)}')
+    return schema.check(current_values(node, schema.names), prefix)
 
 
 def current_values(node: Node, names: Sequence[str],
@@ -170,6 +188,7 @@ def current_values(node: Node, names: Sequence[str],
 
 
 def refuse(reason: str) -> SetParametersResult:
+    """A refused set-parameters request, with the reason the caller sees."""
     return SetParametersResult(successful=False, reason=reason)
 
 
@@ -193,10 +212,29 @@ class StopFlag:
 
 
 
-def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> int:
-    """init → build node → spin → clean shutdown; exit 0 on SIGINT/SIGTERM, 1 on bad
-    arguments or parameters, or a ``TwmrError`` while spinning (one line on stderr, no
-    traceback).
+def spin(node: Node, stop: StopFlag) -> None:
+    """Spin ``node`` on a SingleThreadedExecutor until ``stop`` or shutdown."""
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and node.context.ok():
+            executor.spin_once()
+    finally:
+        executor.shutdown()
+
+
+def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
+             run: Callable[[Node, StopFlag], None] = spin) -> int:
+    """The ``main()`` of every node executable: init, build the node, run it, shut down.
+
+    Args:
+        factory: Builds the node; a ``TwmrError`` (bad parameters) ends with exit code 1.
+        args: Command-line arguments (default: ``sys.argv``), ``--ros-args`` included.
+        run: What the process does with the node, until ``stop`` is set (default: spin).
+
+    Returns:
+        0 on a normal end, SIGINT or SIGTERM; 1 with one line on stderr for bad arguments
+        or parameters, or a ``TwmrError`` while running (no traceback).
 
     SIGINT and SIGTERM only set a flag (rclpy's own handler, chained after it, wakes the
     executor and shuts the context down), so no KeyboardInterrupt lands in the middle of a
@@ -207,7 +245,7 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, stop)
     try:
-        rclpy.init(args=sys.argv if args is None else args)
+        rclpy.init(args=sys.argv if args is None else list(args))
     except RCLError as exc:  # e.g. a missing --params-file or a malformed -p rule
         print(f'error: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 1
@@ -218,13 +256,7 @@ def run_node(factory: Callable[[], Node], args: Optional[List[str]] = None) -> i
         except TwmrError as exc:
             print(f'error: {exc}', file=sys.stderr)
             return 1
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once()
-        finally:
-            executor.shutdown()
+        run(node, stop)
     except TwmrError as exc:  # e.g. a simulated plant whose state left the finite numbers
         print(f'error: {exc}', file=sys.stderr)
         return 1

@@ -33,54 +33,26 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Bool
 
-from twmr_control.core.trajectory import Trajectory, trajectory_from_parameters
-from twmr_control.core.trajectory_clock import at_rest, TrajectoryClock
-from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.core.time import period_ns
-from twmr_control.ros.node import (
-    declare_all,
-    LATCHED_QOS,
-    packaged_defaults,
-    ParamInfo,
-    run_node,
-    TwmrNode,
-)
+from twmr_control.core.trajectory import PATH_SCHEMA, Trajectory, trajectory_from_parameters
+from twmr_control.core.trajectory_clock import at_rest, TrajectoryClock
 from twmr_control.ros.conversions import fill_odometry, yaw_to_quaternion
-
-NODE_DEFAULTS = {'frame_id': 'odom', 'path_spacing_m': 0.05, 'hold_on_controller_timeout': True}
-PARAMETERS = {
-    'control_rate_hz': ParamInfo('reference publishing rate [Hz]', 1.0, 10000.0, read_only=True),
-    'robot.*': ParamInfo('robot parameter (unused here)', read_only=True),
-    'start.*': ParamInfo('start pose of R: x, y [m], phi_deg [deg]', -1e6, 1e6, read_only=True),
-    'speed_mps': ParamInfo('constant reference speed v_r [m/s]', 1e-6, 100.0, read_only=True),
-    'segments': ParamInfo('path: "line LENGTH_M" / "arc RADIUS_M ANGLE_DEG" (left > 0)',
-                          read_only=True),
-    'frame_id': ParamInfo('frame of the reference and the path', read_only=True),
-    'path_spacing_m': ParamInfo('spacing of the poses in nav_msgs/Path [m]', 1e-4, 100.0,
-                                read_only=True),
-    'hold_on_controller_timeout': ParamInfo('hold the trajectory while the controller reports '
-                                            'no odometry (controller_node/active)',
-                                            read_only=True),
-}
-
+from twmr_control.ros.node import declare_schema, LATCHED_QOS, run_node, TwmrNode
 
 class PathNode(TwmrNode):
     """Publishes ``Trajectory.sample`` (module docstring)."""
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('path_node', **kwargs)
-        flat = declare_all(self, packaged_defaults('path_node', NODE_DEFAULTS), PARAMETERS)
-        try:
-            self.trajectory: Trajectory = trajectory_from_parameters(flat)
-            period = period_ns(flat.get('control_rate_hz', 100.0), 'path_node.control_rate_hz')
-        except ParameterError as exc:
-            raise TwmrError(str(exc)) from None
+        flat = declare_schema(self, PATH_SCHEMA)
+        self.trajectory: Trajectory = trajectory_from_parameters(flat, self.get_name())
+        period = period_ns(flat['control_rate_hz'], f'{self.get_name()}.control_rate_hz')
         self._frame = str(flat['frame_id'])
         self._reference_pub = self.publisher(Odometry, 'reference', LATCHED_QOS)
         path_pub = self.publisher(Path, 'path', QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL))
-        path_pub.publish(self._path_message(float(flat['path_spacing_m'])))
+        path_pub.publish(self._path_message(flat['path_spacing_m']))
         sim_time = bool(self.get_parameter('use_sim_time').value)
         self.clock = TrajectoryClock(0 if sim_time else self.get_clock().now().nanoseconds)
         if flat['hold_on_controller_timeout']:

@@ -34,14 +34,12 @@ from dataclasses import dataclass
 import random
 from typing import Any, Deque, Mapping, Optional, Tuple
 
-from twmr_sim.plant.dynamics import State
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import RobotParameters
-from twmr_control.core.validation import finite_float, non_negative
+from twmr_sim.plant.dynamics import State
+from twmr_sim.plant.parameters import plant_parameters
 
 Measurement = Tuple[int, State]  # (stamp [ns], state as in dynamics.State)
-NOISE_FIELDS = ('position_m', 'heading_rad', 'wheel_speed_rad_s')
 
 
 @dataclass(frozen=True)
@@ -66,13 +64,6 @@ class OdometryFaults:
     dropout: float = 0.0
     seed: int = 0
 
-    def __post_init__(self) -> None:
-        non_negative('plant_node.odom_noise.position_m', self.position_sigma_m)
-        non_negative('plant_node.odom_noise.heading_rad', self.heading_sigma_rad)
-        non_negative('plant_node.odom_noise.wheel_speed_rad_s', self.wheel_speed_sigma_rad_s)
-        non_negative('plant_node.odom_latency_s', self.latency_s)
-        finite_float('plant_node.odom_dropout', self.dropout, minimum=0.0, maximum=1.0)
-        _seed('plant_node.seed', self.seed)
 
     @property
     def active(self) -> bool:
@@ -82,42 +73,26 @@ class OdometryFaults:
                 or self.dropout > 0.0)
 
 
-def _seed(name: str, value: Any) -> int:
-    """An integer >= 0 (a float with an integral value is accepted, bool is not)."""
-    if isinstance(value, bool):
-        raise ParameterError(f'{name}: expected an integer >= 0, got {value!r}')
-    try:
-        number = int(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ParameterError(f'{name}: expected an integer >= 0, got {value!r}') from None
-    if number != value or number < 0:
-        raise ParameterError(f'{name}: expected an integer >= 0, got {value!r}')
-    return number
+FAULT_PARAMETERS = ('odom_noise.position_m', 'odom_noise.heading_rad',
+                    'odom_noise.wheel_speed_rad_s', 'odom_latency_s', 'odom_dropout', 'seed')
 
 
-def odometry_faults_from_parameters(flat: Mapping[str, Any]) -> OdometryFaults:
-    """OdometryFaults from the plant node's parameters (dotted names; absent = no fault).
+def odometry_faults_from_parameters(flat: Mapping[str, Any],
+                                    prefix: str = 'plant_node') -> OdometryFaults:
+    """OdometryFaults from the plant node's parameters (checked against ``PLANT_SCHEMA``).
 
     Args:
-        flat: the plant node's parameters, e.g. ``{'odom_noise.position_m': 0.001, …}``.
+        flat: The plant node's parameters, e.g. ``{'odom_noise.position_m': 0.001, …}``;
+            absent ones are no fault.
+        prefix: What parameter names are reported under (the node's name).
     """
-    noise = subtree(flat, 'odom_noise')
-    unknown = sorted(set(noise) - set(NOISE_FIELDS))
-    if unknown:
-        raise ParameterError(f'plant_node.odom_noise: unknown field(s) {", ".join(unknown)}; '
-                             f'expected {", ".join(NOISE_FIELDS)}')
+    values = plant_parameters(flat, prefix, FAULT_PARAMETERS)
     return OdometryFaults(
-        position_sigma_m=non_negative('plant_node.odom_noise.position_m',
-                                      noise.get('position_m', 0.0)),
-        heading_sigma_rad=non_negative('plant_node.odom_noise.heading_rad',
-                                       noise.get('heading_rad', 0.0)),
-        wheel_speed_sigma_rad_s=non_negative('plant_node.odom_noise.wheel_speed_rad_s',
-                                             noise.get('wheel_speed_rad_s', 0.0)),
-        latency_s=non_negative('plant_node.odom_latency_s', flat.get('odom_latency_s', 0.0)),
-        dropout=finite_float('plant_node.odom_dropout', flat.get('odom_dropout', 0.0),
-                             minimum=0.0, maximum=1.0),
-        seed=_seed('plant_node.seed', flat.get('seed', 0)),
-    )
+        position_sigma_m=values['odom_noise.position_m'],
+        heading_sigma_rad=values['odom_noise.heading_rad'],
+        wheel_speed_sigma_rad_s=values['odom_noise.wheel_speed_rad_s'],
+        latency_s=values['odom_latency_s'], dropout=values['odom_dropout'],
+        seed=values['seed'])
 
 
 class OdometryChannel:

@@ -21,11 +21,11 @@ from twmr_control.core.errors import ParameterError
 from twmr_sim.errors import SimulationError
 from twmr_control.core.time import NS_PER_S
 from twmr_sim.plant.integrator import integrate_hold
+from twmr_sim.plant.parameters import plant_parameters, TIMEOUT_ACTIONS
 from twmr_control.core.pose import Pose2D
-from twmr_control.core.parameters import check_known, subtree
+from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import RobotParameters
-from twmr_control.core.validation import choice, non_negative, positive
-TIMEOUT_ACTIONS = ('zero', 'brake')
+from twmr_control.core.validation import choice
 
 
 @dataclass(frozen=True)
@@ -48,14 +48,6 @@ class PlantConfig:
     torque_limit_nm: float = 0.0
     wheel_friction: float = 0.0
 
-    def __post_init__(self) -> None:
-        positive('plant_node.rate_hz', self.rate_hz)
-        non_negative('plant_node.torque_limit_nm', self.torque_limit_nm)
-        non_negative('plant_node.wheel_friction', self.wheel_friction)
-        if NS_PER_S % round(NS_PER_S / self.rate_hz) or abs(
-                NS_PER_S / round(NS_PER_S / self.rate_hz) - self.rate_hz) > 1e-9:
-            raise ParameterError(f'plant_node.rate_hz: expected a rate with a whole number of '
-                                 f'nanoseconds per step, got {self.rate_hz:g}')
 
     @property
     def step_ns(self) -> int:
@@ -178,7 +170,7 @@ class Plant:
             action: ``zero`` or ``brake``.
             brake_torque_nm: largest braking torque per wheel [N·m].
         """
-        choice('plant_node.timeout_action', action, TIMEOUT_ACTIONS)
+        choice('timeout_action', action, TIMEOUT_ACTIONS)
         step = self._step_ns
         substeps, remainder = divmod(duration_ns, step)
         if remainder:
@@ -195,27 +187,25 @@ class Plant:
         return self.state
 
 
+def plant_config_from_parameters(flat: Mapping[str, Any],
+                                 prefix: str = 'plant_node') -> PlantConfig:
+    """PlantConfig from the plant node's parameters (dotted names, as in config/paper.yaml).
 
-PLANT_PARAMETERS = ('use_sim_time', 'control_rate_hz', 'rate_hz', 'torque_limit_nm',
-                    'wheel_friction', 'robot.*', 'initial_pose.*', 'disturbance.*')
-
-
-def plant_config_from_parameters(flat: Mapping[str, Any]) -> PlantConfig:
-    """PlantConfig from the plant node's parameters (dotted names, as in config/paper.yaml)."""
-    check_known(flat, PLANT_PARAMETERS + PLANT_NODE_PARAMETERS, 'plant_node')
+    Raises:
+        ParameterError: A parameter ``PLANT_SCHEMA`` refuses, or an RK4 rate without a whole
+            number of nanoseconds per step; named ``PREFIX.NAME``.
+    """
+    values = plant_parameters(flat, prefix)
+    rate = values['rate_hz']
+    if NS_PER_S % round(NS_PER_S / rate) or abs(NS_PER_S / round(NS_PER_S / rate) - rate) > 1e-9:
+        raise ParameterError(f'{prefix}.rate_hz: expected a rate with a whole number of '
+                             f'nanoseconds per step, got {rate:g}')
     return PlantConfig(
-        robot=RobotParameters.from_mapping(subtree(flat, 'robot'), 'plant_node.robot'),
-        rate_hz=positive('plant_node.rate_hz', flat.get('rate_hz', 1000.0)),
-        initial_pose=Pose2D.from_mapping(subtree(flat, 'initial_pose'), 'plant_node.initial_pose'),
-        disturbance=Disturbance.from_mapping(subtree(flat, 'disturbance'),
-                                             'plant_node.disturbance'),
-        torque_limit_nm=non_negative('plant_node.torque_limit_nm',
-                                     flat.get('torque_limit_nm', 0.0)),
-        wheel_friction=non_negative('plant_node.wheel_friction', flat.get('wheel_friction', 0.0)),
+        robot=RobotParameters(**subtree(values, 'robot')),
+        rate_hz=rate,
+        initial_pose=Pose2D.from_mapping(subtree(values, 'initial_pose'), f'{prefix}.initial_pose'),
+        disturbance=Disturbance.from_mapping(subtree(values, 'disturbance'),
+                                             f'{prefix}.disturbance'),
+        torque_limit_nm=values['torque_limit_nm'],
+        wheel_friction=values['wheel_friction'],
     )
-
-
-# Parameters only the ROS plant node has (the node declares and validates them).
-PLANT_NODE_PARAMETERS = ('lockstep', 'real_time_factor', 'command_timeout_s', 'timeout_action',
-                         'brake_torque_nm', 'odom_noise.*', 'odom_latency_s', 'odom_dropout',
-                         'seed', 'frame_id', 'child_frame_id', 'duration_s')

@@ -13,8 +13,8 @@ from typing import Any, Mapping, Optional, Tuple
 from twmr_sim.plant.dynamics import State
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S
-from twmr_sim.plant.simulator import Plant, TIMEOUT_ACTIONS
-from twmr_control.core.validation import choice, non_negative, positive
+from twmr_sim.plant.parameters import PLANT_SCHEMA, plant_parameters
+from twmr_sim.plant.simulator import Plant
 
 
 @dataclass(frozen=True)
@@ -34,40 +34,32 @@ class WatchdogConfig:
         brake_torque_nm: largest braking torque per wheel [N·m] (``brake``).
     """
 
-    command_timeout_s: float = 0.1
-    timeout_action: str = 'brake'
-    brake_torque_nm: float = 20.0
-
-    def __post_init__(self) -> None:
-        non_negative('plant_node.command_timeout_s', self.command_timeout_s)
-        choice('plant_node.timeout_action', self.timeout_action, TIMEOUT_ACTIONS)
-        positive('plant_node.brake_torque_nm', self.brake_torque_nm)
+    command_timeout_s: float = PLANT_SCHEMA['command_timeout_s'].default
+    timeout_action: str = PLANT_SCHEMA['timeout_action'].default
+    brake_torque_nm: float = PLANT_SCHEMA['brake_torque_nm'].default
 
 
-def check_command_timeout(config: WatchdogConfig, control_period_ns: int) -> None:
+def check_command_timeout(config: WatchdogConfig, control_period_ns: int,
+                          prefix: str = 'plant_node') -> None:
     """A timeout shorter than the control period would expire between two commands of a
     healthy controller: refused, naming the parameter (its default is set in seconds, so
     below 1 / command_timeout_s Hz it must be set)."""
     if 0.0 < config.command_timeout_s * NS_PER_S < control_period_ns:
         raise ParameterError(
-            f'plant_node.command_timeout_s: expected 0 (off) or at least one control period '
+            f'{prefix}.command_timeout_s: expected 0 (off) or at least one control period '
             f'({control_period_ns * 1e-9:g} s), got {config.command_timeout_s:g} (default '
             f'{WatchdogConfig().command_timeout_s:g} s: set it for a control rate below '
             f'{1.0 / WatchdogConfig().command_timeout_s:g} Hz)')
 
 
-def watchdog_config_from_parameters(flat: Mapping[str, Any]) -> WatchdogConfig:
-    """WatchdogConfig from the plant node's parameters (absent = the defaults)."""
-    default = WatchdogConfig()
-    return WatchdogConfig(
-        command_timeout_s=non_negative('plant_node.command_timeout_s',
-                                       flat.get('command_timeout_s', default.command_timeout_s)),
-        timeout_action=choice('plant_node.timeout_action',
-                              flat.get('timeout_action', default.timeout_action),
-                              TIMEOUT_ACTIONS),
-        brake_torque_nm=positive('plant_node.brake_torque_nm',
-                                 flat.get('brake_torque_nm', default.brake_torque_nm)),
-    )
+def watchdog_config_from_parameters(flat: Mapping[str, Any],
+                                    prefix: str = 'plant_node') -> WatchdogConfig:
+    """WatchdogConfig from the plant node's parameters (absent ones: the defaults)."""
+    values = plant_parameters(flat, prefix,
+                              ('command_timeout_s', 'timeout_action', 'brake_torque_nm'))
+    return WatchdogConfig(command_timeout_s=values['command_timeout_s'],
+                          timeout_action=values['timeout_action'],
+                          brake_torque_nm=values['brake_torque_nm'])
 
 
 class CommandWatchdog:

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, List, Optional, Tuple
 
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -35,73 +35,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from twmr_sim.plant.dynamics import State
-from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_control.core.errors import ParameterError
 from twmr_sim.plant.odometry import OdometryChannel, odometry_faults_from_parameters
-from twmr_sim.plant.watchdog import (
-    check_command_timeout,
-    CommandWatchdog,
-    watchdog_config_from_parameters,
-    WatchdogConfig,
-)
-from twmr_sim.plant.simulator import Plant, plant_config_from_parameters
-from twmr_control.core.time import period_ns
-from twmr_control.ros.node import (
-    CONTROL_QOS,
-    declare_all,
-    packaged_defaults,
-    ParamInfo,
-    run_node,
-    STREAM_QOS,
-    TwmrNode,
-)
+from twmr_control.core.time import NS_PER_S, period_ns
 from twmr_control.ros.conversions import fill_odometry, ns_to_stamp
-from twmr_control.core.validation import non_negative, positive
+from twmr_control.ros.node import CONTROL_QOS, declare_schema, run_node, STREAM_QOS, TwmrNode
+from twmr_sim.plant.parameters import PLANT_SCHEMA
+from twmr_sim.plant.simulator import Plant, plant_config_from_parameters
+from twmr_sim.plant.watchdog import (check_command_timeout, CommandWatchdog,
+                                     watchdog_config_from_parameters)
 
-WATCHDOG = WatchdogConfig()
-NODE_DEFAULTS: Dict[str, Any] = {
-    'lockstep': True, 'real_time_factor': 1.0, 'command_timeout_s': WATCHDOG.command_timeout_s,
-    'timeout_action': WATCHDOG.timeout_action, 'brake_torque_nm': WATCHDOG.brake_torque_nm,
-    'odom_noise.position_m': 0.0,
-    'odom_noise.heading_rad': 0.0, 'odom_noise.wheel_speed_rad_s': 0.0,
-    'odom_latency_s': 0.0, 'odom_dropout': 0.0, 'seed': 0, 'frame_id': 'odom',
-    'child_frame_id': 'base_link', 'duration_s': 0.0,
-}
-PARAMETERS = {
-    'control_rate_hz': ParamInfo('control period the plant holds each torque [Hz]',
-                                 1.0, 10000.0, read_only=True),
-    'rate_hz': ParamInfo('RK4 integration rate [Hz]', 1.0, 1.0e6, read_only=True),
-    'robot.*': ParamInfo('true robot parameter (Table 1), SI units', -100.0, 10000.0,
-                         read_only=True),
-    'initial_pose.*': ParamInfo('start pose of M: x, y [m], phi_deg [deg]; at rest',
-                                -1e6, 1e6, read_only=True),
-    'disturbance.kind': ParamInfo('none | constant | sinusoid | step', read_only=True),
-    'disturbance.*': ParamInfo('disturbance f(t) [m/s², rad/s²] (see twmr_sim.disturbance)',
-                               -1e6, 1e6, read_only=True),
-    'torque_limit_nm': ParamInfo('actuator limit per wheel [N·m], 0 = none', 0.0, 1e4,
-                                 read_only=True),
-    'wheel_friction': ParamInfo('viscous wheel friction [N·m·s/rad]', 0.0, 1e4,
-                                read_only=True),
-    'lockstep': ParamInfo('wait for one torque reply per control period', read_only=True),
-    'real_time_factor': ParamInfo('free-running: sim seconds per wall second', 1e-3, 1e3,
-                                  read_only=True),
-    'command_timeout_s': ParamInfo('hold the last command this long [s] (sim time); 0 = '
-                                   'forever', 0.0, 3600.0, read_only=True),
-    'timeout_action': ParamInfo('brake | zero: what the motor driver does on timeout',
-                                read_only=True),
-    'brake_torque_nm': ParamInfo('largest braking torque per wheel [N·m]', 1e-6, 1e4,
-                                 read_only=True),
-    'odom_noise.*': ParamInfo('odometry noise σ: position_m [m], heading_rad [rad], '
-                              'wheel_speed_rad_s [rad/s]', 0.0, 1e3, read_only=True),
-    'odom_latency_s': ParamInfo('odometry latency [s] (whole control periods)', 0.0, 60.0,
-                                read_only=True),
-    'odom_dropout': ParamInfo('probability that an odometry sample is lost', 0.0, 1.0,
-                              read_only=True),
-    'seed': ParamInfo('seed of the odometry noise and dropout', 0, 2 ** 62, read_only=True),
-    'duration_s': ParamInfo('stop advancing at this sim time [s]; 0 = run forever', 0.0, 1e9,
-                            read_only=True),
-    'frame_id': ParamInfo('odometry frame', read_only=True),
-    'child_frame_id': ParamInfo('body frame', read_only=True),
-}
 WAIT_REPORT_S = 1.0
 StepListener = Callable[[int, State, Tuple[float, float]], None]
 
@@ -111,23 +54,21 @@ class PlantNode(TwmrNode):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('plant_node', **kwargs)
-        flat = declare_all(self, packaged_defaults('plant_node', NODE_DEFAULTS), PARAMETERS)
-        try:
-            self.plant = Plant(plant_config_from_parameters(flat))
-            self._period_ns = period_ns(flat['control_rate_hz'], 'plant_node.control_rate_hz')
-            if self._period_ns % self.plant.config.step_ns:
-                raise ParameterError('plant_node.control_rate_hz: the control period must be '
-                                     'a whole number of plant steps (rate_hz)')
-            watchdog = watchdog_config_from_parameters(flat)
-            check_command_timeout(watchdog, self._period_ns)
-            self.watchdog = CommandWatchdog(self.plant, watchdog)
-            self.channel = OdometryChannel(odometry_faults_from_parameters(flat),
-                                           self._period_ns, self.plant.config.robot)
-            self._lockstep = bool(flat['lockstep'])
-            rtf = positive('plant_node.real_time_factor', flat['real_time_factor'])
-            self._end_ns = round(1e9 * non_negative('plant_node.duration_s', flat['duration_s']))
-        except ParameterError as exc:
-            raise TwmrError(str(exc)) from None
+        flat = declare_schema(self, PLANT_SCHEMA)
+        name = self.get_name()
+        self.plant = Plant(plant_config_from_parameters(flat, name))
+        self._period_ns = period_ns(flat['control_rate_hz'], f'{name}.control_rate_hz')
+        if self._period_ns % self.plant.config.step_ns:
+            raise ParameterError(f'{name}.control_rate_hz: expected a control period of a whole '
+                                 f'number of plant steps (rate_hz), got {flat["control_rate_hz"]:g}')
+        watchdog = watchdog_config_from_parameters(flat, name)
+        check_command_timeout(watchdog, self._period_ns, name)
+        self.watchdog = CommandWatchdog(self.plant, watchdog)
+        self.channel = OdometryChannel(odometry_faults_from_parameters(flat, name),
+                                       self._period_ns, self.plant.config.robot)
+        self._lockstep = flat['lockstep']
+        rtf = flat['real_time_factor']
+        self._end_ns = round(NS_PER_S * flat['duration_s'])
 
         reliable = STREAM_QOS
         self._clock_pub = self.publisher(ClockMsg, '/clock', reliable)
