@@ -42,7 +42,7 @@ from twmr_sim.plant.dynamics import PlantCoefficients
 from twmr_control.core.dynamics import TorqueMap
 from twmr_control.core.errors import ParameterError
 from twmr_sim.offline.metrics import SETTLING_BANDS, STEADY_AFTER_S
-from twmr_sim.plant.integrator import DISTURBANCE_CODES, integrate_hold
+from twmr_sim.plant.integrator import CodedDisturbance, integrate_hold
 from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
 
@@ -238,18 +238,15 @@ def plant_hold(coefficients: PlantCoefficients, disturbance: Disturbance, step: 
                                       coefficients, disturbance, xp=NUMPY)
         return advance_numpy
 
-    a, c, f = (np.array(matrix, dtype=float) for matrix in coefficients[:3])   # (4, N)
-    b, r = np.array(coefficients.b, dtype=float), np.array(coefficients.r, dtype=float)
-    code = DISTURBANCE_CODES[disturbance.kind]
-    offset, amplitude, step_change = (np.array(pair, dtype=float) for pair in (
-        disturbance.offset, disturbance.amplitude, disturbance.step))       # (2, N)
-    frequency, phase, step_time = (np.array(value, dtype=float) for value in (
-        disturbance.frequency_hz, disturbance.phase_rad, disturbance.step_time_s))
+    lanes = PlantCoefficients(*(np.array(entry, dtype=float) for entry in coefficients))
+    coded = CodedDisturbance.from_disturbance(disturbance)
+    lane_disturbance = CodedDisturbance(
+        coded.code, *(np.array(value, dtype=float) for value in coded[1:]))
 
     def advance_compiled(state: np.ndarray, tau_r: Any, tau_l: Any, t0: float) -> None:
         kernel(state, np.ascontiguousarray(tau_r, dtype=float),
-               np.ascontiguousarray(tau_l, dtype=float), a, c, f, b, r, code, offset,
-               amplitude, frequency, phase, step_change, step_time, t0, step, substeps)
+               np.ascontiguousarray(tau_l, dtype=float), lanes, lane_disturbance, t0, step,
+               substeps)
 
     return advance_compiled
 

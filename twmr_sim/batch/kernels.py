@@ -33,6 +33,8 @@ import warnings
 import numpy as np
 
 from twmr_sim.plant import integrator
+from twmr_sim.plant.dynamics import PlantCoefficients
+from twmr_sim.plant.integrator import CodedDisturbance
 
 # The compiled integrator.rk4_hold; hold_lanes' numba global, set before hold_lanes compiles.
 _rk4_hold: Any = None
@@ -40,33 +42,41 @@ _kernel: Optional[Callable[..., None]] = None
 _loaded = False
 
 
-def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray, a: np.ndarray,
-               c: np.ndarray, f: np.ndarray, b: np.ndarray, r: np.ndarray,
-               disturbance_code: int, offset: np.ndarray, amplitude: np.ndarray,
-               frequency_hz: np.ndarray, phase_rad: np.ndarray, step_change: np.ndarray,
-               step_time_s: np.ndarray, t0: float, step: float, substeps: int) -> None:
-    """``integrator.rk4_hold`` for every variant j, in place on ``state[:, j]``.
+def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
+               coefficients: PlantCoefficients, disturbance: CodedDisturbance, t0: float,
+               step: float, substeps: int) -> None:
+    """Run ``integrator.rk4_hold`` for every variant j, in place on ``state[:, j]``.
 
     Args:
         state: (7, N) float64, rows as ``dynamics.State``; overwritten with the result.
-        tau_r, tau_l: (N,) held wheel torques [N·m].
-        a, c, f: (4, N) ``PlantCoefficients`` matrices, row-major entries as rows.
-        b, r: (N,) half axle [m], wheel radius [m].
-        disturbance_code: ``integrator.DISTURBANCE_CODES`` of the shared kind.
-        offset, amplitude, step_change: (2, N); frequency_hz, phase_rad, step_time_s: (N,),
-            the ``Disturbance`` fields (``step_change`` = ``Disturbance.step``).
-        t0, step, substeps: as ``integrate_hold``.
+        tau_r: (N,) held right wheel torques [N·m].
+        tau_l: (N,) held left wheel torques [N·m].
+        coefficients: the variants' ``PlantCoefficients``: ``A``, ``C``, ``F`` as (4, N)
+            arrays (row-major entries as rows), ``b`` and ``r`` as (N,) arrays [m].
+        disturbance: the variants' disturbance of one kind: ``offset``, ``amplitude``,
+            ``step`` as (2, N) arrays, the other numbers as (N,) arrays.
+        t0: time at the start of the hold [s].
+        step: RK4 step [s].
+        substeps: number of RK4 steps.
     """
+    a, c, f = coefficients.A, coefficients.C, coefficients.F
+    b, r = coefficients.b, coefficients.r
+    offset, amplitude, step_change = disturbance.offset, disturbance.amplitude, disturbance.step
+    frequency_hz, phase_rad = disturbance.frequency_hz, disturbance.phase_rad
+    step_time_s = disturbance.step_time_s
     for j in range(state.shape[1]):
+        lane_coefficients = PlantCoefficients(
+            (a[0, j], a[1, j], a[2, j], a[3, j]), (c[0, j], c[1, j], c[2, j], c[3, j]),
+            (f[0, j], f[1, j], f[2, j], f[3, j]), b[j], r[j])
+        lane_disturbance = CodedDisturbance(
+            disturbance.code, (offset[0, j], offset[1, j]), (amplitude[0, j], amplitude[1, j]),
+            frequency_hz[j], phase_rad[j], (step_change[0, j], step_change[1, j]),
+            step_time_s[j])
         end = _rk4_hold(
             math.cos, math.sin,
             (state[0, j], state[1, j], state[2, j], state[3, j], state[4, j], state[5, j],
              state[6, j]),
-            tau_r[j], tau_l[j], (a[0, j], a[1, j], a[2, j], a[3, j]),
-            (c[0, j], c[1, j], c[2, j], c[3, j]), (f[0, j], f[1, j], f[2, j], f[3, j]),
-            b[j], r[j], disturbance_code, (offset[0, j], offset[1, j]),
-            (amplitude[0, j], amplitude[1, j]), frequency_hz[j], phase_rad[j],
-            (step_change[0, j], step_change[1, j]), step_time_s[j], t0, step, substeps)
+            tau_r[j], tau_l[j], lane_coefficients, lane_disturbance, t0, step, substeps)
         for k in range(7):
             state[k, j] = end[k]
 

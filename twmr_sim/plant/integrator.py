@@ -3,69 +3,115 @@
 """Fixed-step RK4 of the plant under a zero-order-held torque: the one integrator.
 
 The offline runner and the plant node advance the plant through ``integrate_hold`` (via
-``Plant``), the batch engine through the same ``rk4_hold`` on numpy arrays or compiled by numba
-(``twmr_sim.batch.kernels``).
+``Plant``), the batch engine through the same ``rk4_hold`` on numpy arrays or compiled by
+numba (``twmr_sim.batch.kernels``).
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Tuple
+from typing import Any, NamedTuple, Tuple
 
 from twmr_control.core.array_math import SCALAR
 from twmr_sim.plant.disturbance import Disturbance, KINDS
-from twmr_control.core.dynamics import Mat2
 from twmr_sim.plant.dynamics import PlantCoefficients, State
 
+# Integer codes of the disturbance kinds, for ``rk4_hold`` (compiled code cannot branch on
+# the kind's name cheaply): none 0, constant 1, sinusoid 2, step 3.
+DISTURBANCE_CODES = {kind: code for code, kind in enumerate(KINDS)}
+_NONE, _CONSTANT, _SINUSOID = (DISTURBANCE_CODES[kind]
+                               for kind in ('none', 'constant', 'sinusoid'))
+
+
+class CodedDisturbance(NamedTuple):
+    """A ``Disturbance`` with its kind as an integer code, as ``rk4_hold`` takes it.
+
+    Attributes:
+        code: ``DISTURBANCE_CODES`` of the kind.
+        offset: (f1, f2) offset [m/s², rad/s²].
+        amplitude: (f1, f2) sinusoid amplitude [m/s², rad/s²].
+        frequency_hz: sinusoid frequency [Hz].
+        phase_rad: sinusoid phase [rad].
+        step: (f1, f2) step height [m/s², rad/s²].
+        step_time_s: step time [s].
+    """
+
+    code: int
+    offset: Tuple[Any, Any]
+    amplitude: Tuple[Any, Any]
+    frequency_hz: Any
+    phase_rad: Any
+    step: Tuple[Any, Any]
+    step_time_s: Any
+
+    @classmethod
+    def from_disturbance(cls, disturbance: Disturbance) -> 'CodedDisturbance':
+        """Return ``disturbance`` with its kind coded; the numbers are passed on as they are.
+
+        Args:
+            disturbance: scalars, or arrays of variants.
+
+        Returns:
+            The same fields, ``kind`` replaced by its code.
+        """
+        kind, offset, amplitude, frequency_hz, phase_rad, step, step_time_s = disturbance
+        return cls(DISTURBANCE_CODES[kind], offset, amplitude, frequency_hz, phase_rad, step,
+                   step_time_s)
 
 
 def integrate_hold(state: State, tau_r: Any, tau_l: Any, t0: float, step: float, substeps: int,
                    coefficients: PlantCoefficients, disturbance: Disturbance,
                    xp: Any = SCALAR) -> State:
-    """Advance ``state`` by ``substeps`` classical RK4 steps of ``step`` [s] from ``t0`` [s],
-    with wheel torques τ = [tau_r, tau_l] [N·m] held constant (zero-order hold).
+    """Advance the plant under wheel torques held constant (zero-order hold).
 
     ``rk4_hold`` with ``xp``'s cos and sin: Python floats (``SCALAR``) or numpy arrays of
-    variants (``NUMPY``). The batch engine runs the same ``rk4_hold`` compiled when numba is
-    installed (``twmr_sim.batch.kernels``).
+    variants (``NUMPY``).
+
+    Args:
+        state: plant state (``dynamics.State``), odom frame.
+        tau_r: right wheel torque [N·m], held.
+        tau_l: left wheel torque [N·m], held.
+        t0: time at the start of the hold [s].
+        step: RK4 step [s].
+        substeps: number of RK4 steps.
+        coefficients: the plant's ``PlantCoefficients``.
+        disturbance: the disturbance f(t).
+        xp: array namespace, ``SCALAR`` or ``NUMPY``.
+
+    Returns:
+        The state at t0 + substeps·step.
     """
-    kind, offset, amplitude, frequency_hz, phase_rad, step_change, step_time_s = disturbance
-    a, c, f, b, r = coefficients
-    return rk4_hold(xp.cos, xp.sin, state, tau_r, tau_l, a, c, f, b, r,
-                    DISTURBANCE_CODES[kind], offset, amplitude, frequency_hz, phase_rad,
-                    step_change, step_time_s, t0, step, substeps)
+    return rk4_hold(xp.cos, xp.sin, state, tau_r, tau_l, coefficients,
+                    CodedDisturbance.from_disturbance(disturbance), t0, step, substeps)
 
 
-# Integer codes of the disturbance kinds, for ``rk4_hold`` (compiled code cannot branch on
-# the kind's name cheaply): none 0, constant 1, sinusoid 2, step 3.
-DISTURBANCE_CODES = {kind: code for code, kind in enumerate(KINDS)}
-_NONE, _CONSTANT, _SINUSOID, _STEP = (DISTURBANCE_CODES[kind]
-                                      for kind in ('none', 'constant', 'sinusoid', 'step'))
+def rk4_hold(cos: Any, sin: Any, state: State, tau_r: Any, tau_l: Any,
+             coefficients: PlantCoefficients, disturbance: CodedDisturbance, t0: float,
+             step: float, substeps: int) -> State:
+    """Classical RK4 of ``dynamics.state_derivative`` under held wheel torques.
 
+    The plant math of ``integrate_hold``, with the disturbance f(t) of ``Disturbance.at``
+    (NOTES §1). Only arithmetic, comparisons and the ``cos`` and ``sin`` passed in, so that
+    one definition serves Python floats, numpy arrays and numba's compiled lane loop
+    (``twmr_sim.batch.kernels``).
 
-def rk4_hold(cos: Any, sin: Any, state: State, tau_r: Any, tau_l: Any, a: Mat2, c: Mat2,
-             f: Mat2, b: Any, r: Any, disturbance_code: int, offset: Tuple[Any, Any],
-             amplitude: Tuple[Any, Any], frequency_hz: Any, phase_rad: Any,
-             step_change: Tuple[Any, Any], step_time_s: Any, t0: float, step: float,
-             substeps: int) -> State:
-    """The plant math of ``integrate_hold``, written once for every way it runs.
+    Args:
+        cos: cosine of the scalars or arrays in use (``math.cos``, ``np.cos``).
+        sin: sine, likewise.
+        state: plant state (``dynamics.State``), odom frame.
+        tau_r: right wheel torque [N·m], held.
+        tau_l: left wheel torque [N·m], held.
+        coefficients: the plant's ``PlantCoefficients``.
+        disturbance: the disturbance, kind coded.
+        t0: time at the start of the hold [s].
+        step: RK4 step [s].
+        substeps: number of RK4 steps.
 
-    ``substeps`` classical RK4 steps of ``step`` [s] from ``t0`` [s] of
-    ``dynamics.state_derivative`` under the held wheel torques (tau_r, tau_l) [N·m], with
-    the disturbance f(t) of ``Disturbance.at`` (NOTES §1): its kind as ``disturbance_code``
-    (``DISTURBANCE_CODES``) and its fields as plain values, ``step_change`` being
-    ``Disturbance.step``. ``a``, ``c``, ``f``, ``b``, ``r`` are ``PlantCoefficients``.
-
-    Only arithmetic, comparisons and the ``cos`` and ``sin`` passed in, so that one
-    definition serves Python floats (``math.cos``, ``math.sin``: the single run), numpy
-    arrays of variants (``np.cos``, ``np.sin``) and numba's compiled batch loop
-    (``twmr_sim.batch.kernels``), which with the same expressions in the same order gives the
-    float results to the last bit.
-
-    Written out with local variables: the paper run takes 245 660 steps, and in pure Python
-    the tuple and call overhead of the generic form would triple its cost (a test holds the
-    two to 1e-12). Wheel angles are linear in (s, φ), so their RK4 increments are T applied
-    to those of the travelled distance s = ∫v dt and of φ.
+    Returns:
+        The state at t0 + substeps·step.
     """
+    a, c, f = coefficients.A, coefficients.C, coefficients.F
+    b, r = coefficients.b, coefficients.r
+    disturbance_code = disturbance.code
     c11, c12, c21, c22 = c
     f11, f12, f21, f22 = f
     base_v = a[0] * tau_r + a[1] * tau_l
@@ -78,7 +124,7 @@ def rk4_hold(cos: Any, sin: Any, state: State, tau_r: Any, tau_l: Any, a: Mat2, 
     aw0 = aw1 = aw2 = base_w
     sinusoid = stepped = False
     if disturbance_code != _NONE:
-        offset1, offset2 = offset
+        offset1, offset2 = disturbance.offset
         if disturbance_code == _CONSTANT:
             av0 = av1 = av2 = base_v - offset1
             aw0 = aw1 = aw2 = base_w - offset2
@@ -88,14 +134,15 @@ def rk4_hold(cos: Any, sin: Any, state: State, tau_r: Any, tau_l: Any, a: Mat2, 
             # instead of three sin per step (which were a third of the batch kernel's time),
             # equal to sin(θ) to a few ulp.
             sinusoid = True
-            gain1, gain2 = amplitude
-            angle = 2.0 * math.pi * frequency_hz * t0 + phase_rad
+            gain1, gain2 = disturbance.amplitude
+            angle = 2.0 * math.pi * disturbance.frequency_hz * t0 + disturbance.phase_rad
             wave, wave_cos = sin(angle), cos(angle)
-            turn = 2.0 * math.pi * frequency_hz * half
+            turn = 2.0 * math.pi * disturbance.frequency_hz * half
             turn_sin, turn_cos = sin(turn), cos(turn)
         else:  # f = offset + step · [t ≥ step time]
             stepped = True
-            gain1, gain2 = step_change
+            gain1, gain2 = disturbance.step
+    step_time_s = disturbance.step_time_s
     x, y, phi, v, w, theta_r, theta_l = state
     for i in range(substeps):
         if sinusoid:
