@@ -19,7 +19,7 @@ import pytest
 from twmr_sim.batch import kernels
 from twmr_sim.plant import integrator
 from twmr_control.core.array_math import NUMPY, SCALAR
-from twmr_sim.batch.engine import plant_hold
+from twmr_sim.batch.plant import plant_hold
 from twmr_sim.plant.disturbance import Disturbance, KINDS
 from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
 from twmr_sim.plant.integrator import integrate_hold

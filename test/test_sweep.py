@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 import yaml
 
-from twmr_sim.batch.engine import OnlineMetrics, run_batch, simulate_chunk
+from twmr_sim.batch.engine import run_batch, simulate_chunk
+from twmr_sim.batch.online_metrics import OnlineMetrics
 from twmr_sim.cli.main import main
 from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.errors import SimulationError
@@ -261,7 +262,7 @@ def test_draws_depend_only_on_seed_name_and_index():
 
 @pytest.mark.parametrize('changes, message', [
     ({'variant': 5}, r'unknown key\(s\) variant'),
-    ({'variants': 0}, r'variants: expected an integer >= 1'),
+    ({'variants': 0}, r'variants: expected a value >= 1, got 0'),
     ({'seed': -1}, r'seed: expected an integer >= 0'),
     ({'duration_s': -3.0}, r'duration_s'),
     ({'parameters': {'plant_node.robot.mc': {'uniform': [1.0, 2.0]}}},

@@ -46,7 +46,8 @@ import zlib
 import numpy as np
 import yaml
 
-from twmr_sim.batch.engine import DEFAULT_CHUNK, positive_int, run_batch, VariantOutcome
+from twmr_sim.batch.engine import DEFAULT_CHUNK, run_batch, VariantOutcome
+from twmr_control.core.validation import integer
 from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.offline.outputs import default_run_dir, staged_output
 from twmr_control.core.parameters import (
@@ -184,8 +185,8 @@ class SweepSpec:
         """A copy with command-line overrides."""
         return SweepSpec(
             base=self.base,
-            variants=self.variants if variants is None else positive_int('--variants',
-                                                                         variants),
+            variants=self.variants if variants is None else integer('--variants', variants,
+                                                                    minimum=1),
             seed=self.seed if seed is None else _seed('--seed', seed),
             parameters=self.parameters, fixed=self.fixed,
             duration_s=(self.duration_s if duration_s is None
@@ -338,7 +339,7 @@ def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
             scenario = spec_dir / scenario
     if 'variants' not in document:
         raise ParameterError(f'{label}: variants: missing (the number of variants)')
-    variants = positive_int(f'{label}: variants', document['variants'])
+    variants = integer(f'{label}: variants', document['variants'], minimum=1)
     seed = _seed(f'{label}: seed', document.get('seed', 0))
     duration = document.get('duration_s')
     if duration is not None:
@@ -503,7 +504,7 @@ def _balanced_chunk(count: int, chunk: Optional[int], workers: int) -> int:
 
     ``chunk`` defaults to ``DEFAULT_CHUNK``. Results never depend on it.
     """
-    chunk = DEFAULT_CHUNK if chunk is None else positive_int('--chunk', chunk)
+    chunk = DEFAULT_CHUNK if chunk is None else integer('--chunk', chunk, minimum=1)
     return max(1, min(chunk, math.ceil(count / max(1, workers))))
 
 
@@ -526,8 +527,8 @@ def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = N
     if engine == 'local':
         if scheduler:
             raise ParameterError('--scheduler: only with --engine dask')
-        count = (os.cpu_count() or 1) if workers is None else positive_int('--workers',
-                                                                           workers)
+        count = (os.cpu_count() or 1) if workers is None else integer('--workers', workers,
+                                                                      minimum=1)
         chunk_size = _balanced_chunk(len(values), chunk, count)
         tasks = make_tasks(spec, values, chunk_size)
         count = min(count, len(tasks))
@@ -601,7 +602,7 @@ def _run_dask(spec: SweepSpec, values: Sequence[Values], workers: Optional[int],
             client = distributed.Client(scheduler)
         else:
             cluster = distributed.LocalCluster(
-                n_workers=2 if workers is None else positive_int('--workers', workers),
+                n_workers=2 if workers is None else integer('--workers', workers, minimum=1),
                 processes=True, threads_per_worker=1, dashboard_address=None)
             client = distributed.Client(cluster)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -644,7 +645,7 @@ def bench_sweep(variants: int, duration_s: Optional[float] = None,
     """
     from twmr_sim.batch import kernels
     spec = load_spec(default_config_dir() / 'sweeps' / 'robustness.yaml').with_options(
-        variants=positive_int('variants', variants), duration_s=duration_s)
+        variants=integer('variants', variants, minimum=1), duration_s=duration_s)
     duration = spec.duration_s
     if duration is None:
         duration = Scenario.from_parameters(spec.base_files()).duration_s
