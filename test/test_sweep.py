@@ -25,9 +25,13 @@ from twmr_sim.errors import SimulationError
 from twmr_sim.offline.metrics import compute_metrics
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
-from twmr_sim.sweep import (bench_sweep, load_spec, override_strings, parse_spec, ProgressBar,
-                            quantiles, read_variants_csv, run_sweep, variant_table,
-                            write_sweep)
+from twmr_sim.sweep.engines import run_sweep
+from twmr_sim.sweep.outputs import read_variants_csv, variant_table, write_sweep
+from twmr_sim.sweep.overrides import apply_values, override_strings
+from twmr_sim.sweep.progress import ProgressBar
+from twmr_sim.sweep.spec import load_spec, parse_spec
+from twmr_sim.sweep.summary import quantiles
+from twmr_sim.sweep.throughput import bench_sweep
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 SWEEPS = PROJECT_ROOT / 'config' / 'sweeps'
@@ -187,7 +191,6 @@ def test_failed_variant_is_reported_and_does_not_change_the_others(tmp_path):
     assert all(o.ok for i, o in enumerate(with_it.outcomes) if i not in failed)
 
     files = spec.base_files()
-    from twmr_sim.sweep import apply_values
     stable = [i for i in range(spec.variants) if i not in failed]
     alone = run_batch([Scenario.from_parameters(apply_values(files, with_it.values[i]), SHORT)
                        for i in stable])
@@ -263,7 +266,7 @@ def test_draws_depend_only_on_seed_name_and_index():
 @pytest.mark.parametrize('changes, message', [
     ({'variant': 5}, r'unknown key\(s\) variant'),
     ({'variants': 0}, r'variants: expected a value >= 1, got 0'),
-    ({'seed': -1}, r'seed: expected an integer >= 0'),
+    ({'seed': -1}, r'seed: expected a value >= 0, got -1'),
     ({'duration_s': -3.0}, r'duration_s'),
     ({'parameters': {'plant_node.robot.mc': {'uniform': [1.0, 2.0]}}},
      r'parameters\.plant_node\.robot\.mc: .*unknown field\(s\) mc'),
@@ -274,17 +277,20 @@ def test_draws_depend_only_on_seed_name_and_index():
     ({'parameters': {'plant_node.robot.m_c': {'uniform': [-1.0, 30.0]}}},
      r'parameters\.plant_node\.robot\.m_c: -1\.0 is rejected: .*robot\.m_c'),
     ({'parameters': {'plant_node.robot.m_c': {'gauss': [30.0, 1.0]}}},
-     r'parameters\.plant_node\.robot\.m_c\.gauss: unknown distribution'),
+     r"parameters\.plant_node\.robot\.m_c: expected one of uniform, loguniform, normal, "
+     r"choice, got 'gauss'"),
     ({'parameters': {'controller_node.model_scale.I_c': {'normal': [1.0, -0.1]}}},
      r'parameters\.controller_node\.model_scale\.I_c\.normal\.std'),
     ({'parameters': {'controller_node.gains.P': {'loguniform': [[0.0, 1.0], [2.0, 2.0]]}}},
      r'parameters\.controller_node\.gains\.P\.loguniform\.low'),
     ({'parameters': {'plant_node.disturbance.offset': {'uniform': [[0.0, 0.0], [1.0]]}}},
-     r'parameters\.plant_node\.disturbance\.offset\.uniform: low and high differ'),
+     r'parameters\.plant_node\.disturbance\.offset\.uniform: expected low and high of one '
+     r'length, got 2 and 1'),
     ({'parameters': {'plant_node.disturbance.offset': {'uniform': [['a', 0], [1, 1]]}}},
      r'parameters\.plant_node\.disturbance\.offset\.uniform\.low\[0\]'),
     ({'parameters': {'plant_node.rate_hz': {'uniform': [500.0, 2000.0]}}},
-     r'parameters\.plant_node\.rate_hz: .*use \{choice'),
+     r'parameters\.plant_node\.rate_hz: expected \{choice: \[\.\.\.\]\}.*got a uniform '
+     r'distribution'),
     ({'parameters': {'controller_node.switching': {'choice': ['sign', 'sigmoid']}}},
      r"parameters\.controller_node\.switching: 'sigmoid' is rejected"),
     ({'parameters': {}}, r'parameters: expected a mapping'),
@@ -299,7 +305,8 @@ def test_spec_errors_name_the_key(changes, message):
 def test_spec_file_errors(tmp_path):
     missing_base = tmp_path / 'base.yaml'
     missing_base.write_text(yaml.safe_dump(spec_document(base='nowhere.yaml')))
-    with pytest.raises(ConfigFileError, match=r'base: parameter file .nowhere\.yaml. not found'):
+    with pytest.raises(ConfigFileError,
+                       match=r'base: expected an existing parameter file, got .nowhere\.yaml.'):
         load_spec(missing_base)
     broken = tmp_path / 'broken.yaml'
     broken.write_text('variants: [1,\n')
@@ -370,7 +377,7 @@ def test_cli_errors_exit_2(tmp_path, capsys):
     spec_path.write_text(yaml.safe_dump(spec_document(variants=2)))
     assert main(['sweep', str(spec_path), '--scheduler', 'tcp://127.0.0.1:1', '--quiet',
                  '--out', str(tmp_path / 'out')]) == 2
-    assert '--scheduler: only with --engine dask' in capsys.readouterr().err
+    assert '--scheduler: expected --engine dask, got --engine local' in capsys.readouterr().err
     assert main(['sweep', str(spec_path), '--variants', '0', '--quiet']) == 2
     assert '--variants' in capsys.readouterr().err
     assert not (tmp_path / 'out').exists()

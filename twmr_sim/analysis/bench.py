@@ -389,7 +389,7 @@ def bench_recorder(messages: int, repeats: int) -> List[Row]:
 
 def bench_batch(variants: int, duration_s: Optional[float], repeats: int) -> List[Row]:
     """``twmr sweep config/sweeps/robustness.yaml`` on the default workers."""
-    from twmr_sim.sweep import bench_sweep
+    from twmr_sim.sweep.throughput import bench_sweep
     runs = [bench_sweep(variants, duration_s) for _ in range(repeats)]
     first = runs[0]
     label = (f"{first['variants']} variants × {first['duration_s']:g} s, "

@@ -21,7 +21,7 @@ COMMAND_MODULES = (
     'twmr_sim.cli.bag',
     'twmr_sim.analysis.report',
     'twmr_sim.analysis.compare',
-    'twmr_sim.sweep',
+    'twmr_sim.cli.sweep',
     'twmr_sim.analysis.bench',
 )
 

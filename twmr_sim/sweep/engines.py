@@ -1,0 +1,312 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""Running a sweep: variants in chunks, in this process, a local process pool or on Dask."""
+from __future__ import annotations
+
+import concurrent.futures
+from dataclasses import dataclass
+import math
+import multiprocessing
+import os
+import queue
+import resource
+import time
+from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
+
+from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_control.core.parameters import Flat
+from twmr_control.core.validation import choice, integer
+from twmr_sim.batch.engine import DEFAULT_CHUNK, ProgressCallback, run_batch, VariantOutcome
+from twmr_sim.offline.scenario import Scenario
+from twmr_sim.sweep.overrides import apply_values, Values
+from twmr_sim.sweep.spec import SweepSpec
+
+ENGINES = ('local', 'dask')
+# Prefix of the failure of a variant whose drawn values the scenario rejects.
+INVALID = 'invalid'
+
+
+class ChunkTask(NamedTuple):
+    """One unit of work for a worker: small, picklable, self-contained.
+
+    Attributes:
+        files: base parameters with the spec's fixed settings applied.
+        duration_s: simulated time [s] or None (the path's).
+        indices: the variants' numbers.
+        values: each variant's swept parameter values.
+        chunk_size: the batch size ``run_batch`` uses inside the task.
+    """
+
+    files: Dict[str, Flat]
+    duration_s: Optional[float]
+    indices: Tuple[int, ...]
+    values: Tuple[Values, ...]
+    chunk_size: int
+
+
+def run_chunk(task: ChunkTask, progress: Optional[ProgressCallback] = None
+              ) -> List[Tuple[int, VariantOutcome]]:
+    """Build and simulate one task's variants.
+
+    Args:
+        task: the variants.
+        progress: called with the work just done, in variants (fractional).
+
+    Returns:
+        (variant number, outcome) per variant, in the task's order. A variant whose drawn
+        values the scenario rejects (e.g. a negative mass from a wide normal) comes back
+        failed, as ``invalid: …``.
+    """
+    scenarios: List[Scenario] = []
+    runnable: List[int] = []
+    results: Dict[int, VariantOutcome] = {}
+    for index, values in zip(task.indices, task.values):
+        try:
+            scenarios.append(Scenario.from_parameters(apply_values(task.files, values),
+                                                      task.duration_s))
+            runnable.append(index)
+        except TwmrError as exc:
+            results[index] = VariantOutcome(None, f'{INVALID}: {exc}', None)
+            if progress is not None:
+                progress(1.0)
+    if scenarios:
+        for index, outcome in zip(runnable, run_batch(scenarios, task.chunk_size, progress)):
+            results[index] = outcome
+    return [(index, results[index]) for index in task.indices]
+
+
+_progress_queue: Any = None
+
+
+def _init_pool_worker(progress_queue: Any) -> None:
+    """Keep the pool's progress queue in this worker process."""
+    global _progress_queue
+    _progress_queue = progress_queue
+
+
+def _run_pool_task(task: ChunkTask) -> List[Tuple[int, VariantOutcome]]:
+    """Run ``run_chunk`` in a pool worker, reporting progress through the shared queue."""
+    pending = [0.0]
+    last = [time.monotonic()]
+
+    def report(amount: float) -> None:
+        pending[0] += amount
+        now = time.monotonic()
+        if now - last[0] > 0.25 and _progress_queue is not None:
+            _progress_queue.put(pending[0])
+            pending[0], last[0] = 0.0, now
+
+    results = run_chunk(task, report)
+    if pending[0] and _progress_queue is not None:
+        _progress_queue.put(pending[0])
+    return results
+
+
+@dataclass
+class SweepResult:
+    """A finished sweep.
+
+    Attributes:
+        spec: the spec it ran (command-line overrides applied).
+        values: each variant's swept parameter values.
+        outcomes: each variant's outcome, in variant order.
+        wall_s: wall-clock time of the simulation [s].
+        engine: ``local`` or ``dask``.
+        workers: processes used.
+        chunk_size: variants per task.
+        peak_rss_mb: peak resident memory of this process or a worker [MB].
+    """
+
+    spec: SweepSpec
+    values: List[Values]
+    outcomes: List[VariantOutcome]
+    wall_s: float
+    engine: str
+    workers: int
+    chunk_size: int
+    peak_rss_mb: float = math.nan
+
+
+def make_tasks(spec: SweepSpec, values: Sequence[Values], chunk_size: int) -> List[ChunkTask]:
+    """Split the variants into consecutive tasks.
+
+    Args:
+        spec: the sweep.
+        values: every variant's swept parameter values.
+        chunk_size: at most this many variants per task.
+
+    Returns:
+        The tasks, in variant order.
+    """
+    files = spec.base_files()
+    return [ChunkTask(files, spec.duration_s, tuple(range(start, min(start + chunk_size,
+                                                                     len(values)))),
+                      tuple(values[start:start + chunk_size]), chunk_size)
+            for start in range(0, len(values), chunk_size)]
+
+
+def _balanced_chunk(count: int, chunk: Optional[int], workers: int) -> int:
+    """Return the task size: at most ``chunk``, small enough for every worker to get one.
+
+    Args:
+        count: number of variants.
+        chunk: the largest task (``--chunk``); None: ``DEFAULT_CHUNK``. Results never
+            depend on it.
+        workers: number of workers.
+
+    Returns:
+        Variants per task, >= 1.
+    """
+    chunk = DEFAULT_CHUNK if chunk is None else integer('--chunk', chunk, minimum=1)
+    return max(1, min(chunk, math.ceil(count / max(1, workers))))
+
+
+def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = None,
+              scheduler: Optional[str] = None, chunk: Optional[int] = None,
+              progress: Optional[ProgressCallback] = None) -> SweepResult:
+    """Run every variant of ``spec``.
+
+    Args:
+        spec: the sweep.
+        engine: ``local`` (this process, or a process pool when ``workers`` > 1) or ``dask``.
+        workers: local: processes (default: the CPU count; 1 = in this process); dask: the
+            LocalCluster's worker processes when no ``scheduler`` is given (default 2).
+        scheduler: address of a running Dask scheduler (dask engine only).
+        chunk: at most this many variants per task and batch (default 1000).
+        progress: called with the number of variants (fractional) just completed.
+
+    Returns:
+        The variants' values and outcomes, in variant order.
+
+    Raises:
+        ParameterError: a bad engine, worker count, chunk or scheduler option.
+        TwmrError: Dask is missing, or its scheduler cannot be reached.
+    """
+    choice('--engine', engine, ENGINES)
+    values = spec.draw()
+    started = time.perf_counter()
+    if engine == 'local':
+        if scheduler:
+            raise ParameterError('--scheduler: expected --engine dask, got --engine local')
+        count = (os.cpu_count() or 1) if workers is None else integer('--workers', workers,
+                                                                      minimum=1)
+        chunk_size = _balanced_chunk(len(values), chunk, count)
+        tasks = make_tasks(spec, values, chunk_size)
+        count = min(count, len(tasks))
+        if count == 1:
+            pairs = [pair for task in tasks for pair in run_chunk(task, progress)]
+        else:
+            pairs = _run_pool(tasks, count, progress)
+    else:
+        pairs, count, chunk_size = _run_dask(spec, values, workers, scheduler, chunk, progress)
+    wall = time.perf_counter() - started
+    outcomes: List[Optional[VariantOutcome]] = [None] * len(values)
+    for index, outcome in pairs:
+        outcomes[index] = outcome
+    peak = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+               resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024.0
+    return SweepResult(spec, values, outcomes, wall, engine, count,  # type: ignore[arg-type]
+                       chunk_size, peak)
+
+
+def _run_pool(tasks: Sequence[ChunkTask], workers: int,
+              progress: Optional[ProgressCallback]) -> List[Tuple[int, VariantOutcome]]:
+    """Run the tasks in a pool of ``workers`` spawned processes.
+
+    Returns:
+        (variant number, outcome) pairs, in task order.
+    """
+    context = multiprocessing.get_context('spawn')
+    progress_queue = context.Queue()
+    pairs: List[Tuple[int, VariantOutcome]] = []
+
+    def drain() -> None:
+        while True:
+            try:
+                amount = progress_queue.get_nowait()
+            except queue.Empty:
+                return
+            if progress is not None:
+                progress(amount)
+
+    with concurrent.futures.ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_init_pool_worker,
+            initargs=(progress_queue,)) as pool:
+        futures = [pool.submit(_run_pool_task, task) for task in tasks]
+        try:
+            pending = set(futures)
+            while pending:
+                done, pending = concurrent.futures.wait(pending, timeout=0.2)
+                drain()
+                for future in done:
+                    future.result()  # a worker's exception surfaces here
+        except BaseException:
+            for future in futures:
+                future.cancel()
+            raise
+        for future in futures:
+            pairs.extend(future.result())
+    drain()
+    return pairs
+
+
+def _run_dask(spec: SweepSpec, values: Sequence[Values], workers: Optional[int],
+              scheduler: Optional[str], chunk: Optional[int],
+              progress: Optional[ProgressCallback]
+              ) -> Tuple[List[Tuple[int, VariantOutcome]], int, int]:
+    """Run the tasks on a Dask cluster: ``scheduler``'s, or a LocalCluster started here.
+
+    Returns:
+        (variant number, outcome) pairs, the number of workers and the task size.
+
+    Raises:
+        TwmrError: ``distributed`` is not installed, or the scheduler cannot be reached.
+    """
+    try:
+        import distributed
+    except ImportError:
+        raise TwmrError("--engine dask needs Dask's distributed scheduler: "
+                        "pip install '.[cluster]' (or pip install 'dask[distributed]')") from None
+    cluster = None
+    try:
+        if scheduler:
+            client = distributed.Client(scheduler)
+        else:
+            cluster = distributed.LocalCluster(
+                n_workers=2 if workers is None else integer('--workers', workers, minimum=1),
+                processes=True, threads_per_worker=1, dashboard_address=None)
+            client = distributed.Client(cluster)
+    except (OSError, TimeoutError, ValueError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise TwmrError(f'--scheduler {scheduler}: cannot connect ({exc})') from None
+    try:
+        count = max(1, len(client.scheduler_info().get('workers', {})))
+        chunk_size = _balanced_chunk(len(values), chunk, count)
+        tasks = make_tasks(spec, values, chunk_size)
+        futures = [client.submit(run_chunk, task, pure=False) for task in tasks]
+        sizes = {future.key: len(task.indices) for future, task in zip(futures, tasks)}
+        pairs: List[Tuple[int, VariantOutcome]] = []
+        for future in distributed.as_completed(futures):
+            pairs.extend(future.result())
+            if progress is not None:
+                progress(float(sizes[future.key]))
+        return pairs, count, chunk_size
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def status(outcome: VariantOutcome) -> str:
+    """Return how a variant ended.
+
+    Args:
+        outcome: the variant's outcome.
+
+    Returns:
+        ``ok``, ``failed`` (blew up) or ``invalid`` (parameters rejected, see ``run_chunk``).
+    """
+    if outcome.ok:
+        return 'ok'
+    return INVALID if str(outcome.failure).startswith(INVALID) else 'failed'
