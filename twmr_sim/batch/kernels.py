@@ -1,23 +1,14 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The plant of the batch engine, compiled with numba when it is installed (optional).
+"""The batch plant's lane loop, compiled with numba when it is installed (optional).
 
-Why this exists: the batch engine advances N variants together. Through
-``integrate_hold(..., xp=NUMPY)`` one control period of the plant (10 RK4 steps at 1 kHz)
-is about 1,400 numpy calls on arrays of N, and at N ~ 1000 each call costs its fixed
-overhead, not its arithmetic: the plant was ~90 % of a sweep's time. ``hold_lanes``
-instead loops over the variants in compiled code and runs, for each, ``integrator.rk4_hold``
-itself (the same source, compiled by numba; not a second copy of the math), ~0.1 µs per
-variant and RK4 step. With the same expressions in the same order and no fast-math, its
-results equal the Python float path of a single run to the last bit.
-
-numba is imported on the first ``batch_hold()`` only (it takes ~0.6 s), and not at all
-when it is not installed, when ``NUMBA_DISABLE_JIT`` is set, or when ``TWMR_NUMBA=0``: the
-batch engine then keeps the numpy path. Compiling takes a few seconds; ``cache=True``
-keeps the machine code for later processes in ``__pycache__`` beside the sources, or where
-numba's cache locators put it when that is read-only (``NUMBA_CACHE_DIR``, else the
-user's cache folder). With no writable place at all it compiles once per process instead.
-Each edit of integrator.py leaves its previous cache entry behind (~150 kB; stale, never loaded).
+``hold_lanes`` runs ``integrator.rk4_hold`` (the same source, compiled; not a second copy of
+the math) for each variant in turn; with the same expressions in the same order and no
+fast-math its results equal the Python float path of a single run to the last bit.
+``batch_hold`` compiles it on first use, or returns None when numba is not installed, fails
+to import, or is disabled (``NUMBA_DISABLE_JIT``, ``TWMR_NUMBA=0``); the batch engine then
+keeps its numpy plant. The machine code is cached (``cache=True``) in ``__pycache__``, or
+where numba's cache locators put it (``NUMBA_CACHE_DIR``), else compiled once per process.
 """
 from __future__ import annotations
 
@@ -82,9 +73,12 @@ def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
 
 
 def batch_hold() -> Optional[Callable[..., None]]:
-    """``hold_lanes`` compiled, or None when numba is unavailable or disabled (docstring).
+    """Return ``hold_lanes`` compiled, or None when numba is unavailable or disabled.
 
-    Compiled once per process, on the first call.
+    Compiled (or loaded from numba's cache) once per process, on the first call.
+
+    Returns:
+        The compiled ``hold_lanes``, or None.
     """
     global _kernel, _loaded
     if not _loaded:
@@ -94,6 +88,11 @@ def batch_hold() -> Optional[Callable[..., None]]:
 
 
 def _compile() -> Optional[Callable[..., None]]:
+    """Compile ``hold_lanes``, its cache entry named after integrator.py's content.
+
+    Returns:
+        The compiled function, or None when numba is unavailable or disabled.
+    """
     global _rk4_hold
     if os.environ.get('TWMR_NUMBA', '1').strip() == '0':
         return None
@@ -121,7 +120,15 @@ def _compile() -> Optional[Callable[..., None]]:
 
 
 def _jit(numba: Any, function: Callable[..., Any]) -> Any:
-    """``numba.njit(cache=True)``, or without the cache when there is nowhere to write it."""
+    """Return ``numba.njit(cache=True)(function)``, uncached when there is nowhere to cache.
+
+    Args:
+        numba: the numba module.
+        function: the function to compile.
+
+    Returns:
+        The compiled dispatcher.
+    """
     try:
         return numba.njit(cache=True)(function)
     except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
@@ -134,7 +141,14 @@ def _jit(numba: Any, function: Callable[..., Any]) -> Any:
 
 
 def _source_digest(path: Optional[str]) -> Optional[str]:
-    """A short hash of the file at ``path``; None when it cannot be read."""
+    """Return a short hash of the file at ``path``.
+
+    Args:
+        path: the file.
+
+    Returns:
+        16 hex digits of its sha256, or None when it cannot be read.
+    """
     try:
         return hashlib.sha256(Path(str(path)).read_bytes()).hexdigest()[:16]
     except OSError:

@@ -82,10 +82,15 @@ class OnlineMetrics:
 
         Args:
             t: sample times [s], shape (rows,), shared by the batch.
-            x, y, phi, v: the true state of M (odom frame) [m, m, rad, m/s], shape
-                (rows, batch).
-            x_r, y_r, phi_r: the reference pose, shape (rows,) or (rows, batch).
-            tau_r, tau_l: commanded wheel torques [N·m], shape (rows, batch).
+            x: true x of M, odom frame [m], shape (rows, batch).
+            y: true y of M, odom frame [m], shape (rows, batch).
+            phi: true heading [rad], shape (rows, batch).
+            v: true forward speed [m/s], shape (rows, batch).
+            x_r: reference x [m], shape (rows,) or (rows, batch).
+            y_r: reference y [m], shape (rows,) or (rows, batch).
+            phi_r: reference heading [rad], shape (rows,) or (rows, batch).
+            tau_r: commanded right wheel torque [N·m], shape (rows, batch).
+            tau_l: commanded left wheel torque [N·m], shape (rows, batch).
             errors: (e1, e2, e3) [m, m, rad] of these poses when already known (from
                 ``control_step``), shape (rows, batch); None: ``tracking_error`` of the
                 poses.
