@@ -39,7 +39,7 @@ setup(
     extras_require={
         'wheels': JAZZY_WHEELS,
         'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',
-                 'ruff'],
+                 'ruff==0.17.7', 'mypy==2.4.1', 'types-PyYAML==6.0.12.20261206'],
         'cluster': ['dask[distributed]'],
         'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)
     },

@@ -1,8 +1,9 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Two array namespaces with the few functions the core needs, so one implementation of the
-math serves a single run (Python floats, fastest for 2-vectors) and a batch of variants
-(numpy arrays with a leading batch dimension).
+"""Two array namespaces (``SCALAR``, ``NUMPY``) with the few functions the core needs.
+
+One implementation of the math serves a single run (Python floats, fastest for 2-vectors)
+and a batch of variants (numpy arrays with a leading batch dimension).
 
 Core functions take ``xp`` (``SCALAR`` or ``NUMPY``) and otherwise use only arithmetic
 operators, which both floats and arrays support.
@@ -23,22 +24,22 @@ class ScalarMath:
     cos = staticmethod(math.cos)
     sin = staticmethod(math.sin)
     tanh = staticmethod(math.tanh)
-    sqrt = staticmethod(math.sqrt)
     fmod = staticmethod(math.fmod)
-    isfinite = staticmethod(math.isfinite)
     fabs = staticmethod(math.fabs)
 
     @staticmethod
     def sign(value: float) -> float:
-        """sign(0) = 0, as numpy's."""
+        """The sign of ``value``: -1.0, 0.0 (at 0, as numpy's) or 1.0."""
         return 1.0 if value > 0.0 else (-1.0 if value < 0.0 else 0.0)
 
     @staticmethod
     def clip(value: float, low: float, high: float) -> float:
+        """``value`` limited to [low, high]."""
         return low if value < low else (high if value > high else value)
 
     @staticmethod
     def where(condition: Any, if_true: Any, if_false: Any) -> Any:
+        """``if_true`` where ``condition`` holds, else ``if_false``."""
         return if_true if condition else if_false
 
 
@@ -48,9 +49,7 @@ class NumpyMath:
     cos = staticmethod(np.cos)
     sin = staticmethod(np.sin)
     tanh = staticmethod(np.tanh)
-    sqrt = staticmethod(np.sqrt)
     fmod = staticmethod(np.fmod)
-    isfinite = staticmethod(np.isfinite)
     fabs = staticmethod(np.fabs)
     sign = staticmethod(np.sign)
     clip = staticmethod(np.clip)

@@ -31,12 +31,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any, Mapping, NamedTuple, Optional, Tuple
 
-from twmr_control.core.tracking import tracking_error, tracking_error_rate
 from twmr_control.core.array_math import SCALAR
 from twmr_control.core.dynamics import TorqueMap
 from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import ROBOT_PARAMS, RobotParameters
 from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
+from twmr_control.core.tracking import tracking_error, tracking_error_rate
 
 LAWS = ('ismc', 'computed_torque', 'computed_torque_high_gain')
 SWITCHING = ('sign', 'sat', 'tanh')
@@ -183,8 +183,10 @@ class ControlOutput(NamedTuple):
 
 
 class ControllerState:
-    """All the controller remembers between steps: the integral of e_v and what it needs
-    to extend it. ``reset()`` returns to a fresh start (integral 0)."""
+    """All the controller remembers between steps: the integral of e_v and what extends it.
+
+    ``reset()`` returns to a fresh start (integral 0).
+    """
 
     __slots__ = ('integral1', 'integral2', 'prev_t', 'prev_e_v1', 'prev_e_v2',
                  'prev_saturated')
@@ -193,6 +195,7 @@ class ControllerState:
         self.reset()
 
     def reset(self) -> None:
+        """Forget everything: integral 0, no previous step."""
         self.integral1: Any = 0.0
         self.integral2: Any = 0.0
         self.prev_t: Optional[float] = None

@@ -81,5 +81,6 @@ class TorqueMap(NamedTuple):
 
     @classmethod
     def from_robot(cls, model: RobotParameters) -> 'TorqueMap':
+        """G and H of the controller's ``model``."""
         wheel = wheel_map_entries(model)
         return cls(_mul(inertia_entries(model), wheel), _mul(coriolis_entries(model), wheel))

@@ -109,8 +109,10 @@ class OdometryPairing:
         return self.match(odometry, now_s) if self.accept(odometry) else None
 
     def accept(self, odometry: Odometry) -> bool:
-        """Whether an odometry message is finite and newer than the last one computed; a
-        message that is not is dropped and counted."""
+        """Whether an odometry message is finite and newer than the last one computed.
+
+        A message that is not is dropped and counted.
+        """
         t_ns = odometry.t_ns
         if not all(map(math.isfinite, odometry[1:])):
             self.dropped_nonfinite += 1
@@ -135,8 +137,11 @@ class OdometryPairing:
         return self._pair(odometry, now_s)
 
     def poll(self, now_s: float) -> Optional[Pair]:
-        """Exact sync's fallback: a message that waited over ``reference_timeout_s`` goes with
-        the latest reference carried forward."""
+        """Exact sync's fallback, checked at ``now_s`` [s]: the pair of the waiting message.
+
+        A message that waited over ``reference_timeout_s`` goes with the latest reference
+        carried forward.
+        """
         if self.pending is None or now_s - self.pending[1] <= self.reference_timeout_s \
                 or self.references.latest is None:
             return None

@@ -123,6 +123,7 @@ def default_config_dir() -> Path:
 
 
 def paper_config_path() -> Path:
+    """The installed (or source-tree) ``config/paper.yaml``."""
     return default_config_dir() / 'paper.yaml'
 
 

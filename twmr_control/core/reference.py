@@ -1,7 +1,6 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Which reference applies to a measurement stamped t: the controller node's rule, kept pure
-so that ``twmr replay-check`` applies exactly the same one to a recorded run.
+"""Which reference applies to a measurement stamped t (``OdometryPairing`` uses it).
 
 The reference with the same stamp when there is one (lockstep simulation); otherwise the
 latest reference carried forward (or back) to t along its own constant (v_r, ω_r).
@@ -37,6 +36,7 @@ class ReferenceBuffer:
         self.latest: Optional[Tuple[int, ReferencePoint]] = None
 
     def add(self, t_ns: int, reference: ReferencePoint) -> None:
+        """Keep ``reference``, stamped ``t_ns`` [ns]; the oldest half goes when full."""
         self._by_stamp[t_ns] = reference
         if len(self._by_stamp) > self._capacity:
             for stamp in sorted(self._by_stamp)[:self._capacity // 2]:
@@ -45,12 +45,15 @@ class ReferenceBuffer:
             self.latest = (t_ns, reference)
 
     def has(self, t_ns: int) -> bool:
+        """Whether a reference stamped exactly ``t_ns`` [ns] is kept."""
         return t_ns in self._by_stamp
 
     def at(self, t_ns: int, max_gap_ns: Optional[int] = None) -> Optional[ReferencePoint]:
-        """The reference valid at t_ns (module docstring); None before any reference, or
-        when the latest is more than ``max_gap_ns`` away from t_ns (two clocks that do not
-        agree, e.g. sim time against wall time, must not be bridged by extrapolation)."""
+        """The reference valid at ``t_ns`` [ns] (module docstring), or None.
+
+        None before any reference, or when the latest is more than ``max_gap_ns`` away from
+        ``t_ns``: two clocks that do not agree (sim time against wall time) are never bridged.
+        """
         exact = self._by_stamp.get(t_ns)
         if exact is not None:
             return exact

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Dict, Iterable, Iterator, Mapping, Optional, Tuple
 
-from twmr_control.core.errors import ParameterError
 from twmr_control.core import validation
+from twmr_control.core.errors import ParameterError
 
 # ROS 2 parameter types (rcl_interfaces/ParameterType names).
 TYPES = ('double', 'integer', 'bool', 'string', 'double_array', 'string_array')

@@ -10,8 +10,11 @@ from twmr_control.core.array_math import SCALAR, wrap_angle
 
 def tracking_error(x: Any, y: Any, phi: Any, x_r: Any, y_r: Any, phi_r: Any,
                    xp: Any = SCALAR) -> Tuple[Any, Any, Any]:
-    """e = [e1, e2, e3] of Eq. 13: the reference position in the robot frame [m], and the
-    heading error φ_r − φ wrapped to (−π, π] [rad]."""
+    """The tracking error [e1, e2, e3] of Eq. 13.
+
+    e1, e2: the reference position in the robot frame [m]; e3 = φ_r − φ wrapped to (−π, π]
+    [rad]. Poses of M and R in odom [m, m, rad]; ``xp`` is ``SCALAR`` or ``NUMPY``.
+    """
     cos_phi, sin_phi = xp.cos(phi), xp.sin(phi)
     dx, dy = x_r - x, y_r - y
     return (cos_phi * dx + sin_phi * dy,

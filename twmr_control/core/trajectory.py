@@ -175,5 +175,6 @@ def trajectory_from_parameters(flat: Mapping[str, Any], prefix: str = 'path_node
     if not values['segments']:
         raise ParameterError(f'{prefix}.segments: expected a list of "line LENGTH_M" / '
                              '"arc RADIUS_M ANGLE_DEG" strings, got []')
-    return Trajectory.from_strings(Pose2D.from_mapping(subtree(values, 'start'), f'{prefix}.start'),
-                                   values['speed_mps'], values['segments'], f'{prefix}.segments')
+    start = Pose2D.from_mapping(subtree(values, 'start'), f'{prefix}.start')
+    return Trajectory.from_strings(start, values['speed_mps'], values['segments'],
+                                   f'{prefix}.segments')

@@ -38,6 +38,7 @@ class TrajectoryClock:
 
     @property
     def held(self) -> bool:
+        """Whether the trajectory's time is held."""
         return self.held_at_ns is not None
 
     def hold(self, now_ns: int) -> None:
@@ -46,8 +47,7 @@ class TrajectoryClock:
             self.held_at_ns = now_ns
 
     def resume(self, now_ns: int) -> int:
-        """Let τ run on from where it was held; returns how long it was held [ns] (0 if it
-        was not)."""
+        """Let τ run on from where it was held; return how long it was held [ns] (0: not)."""
         if self.held_at_ns is None:
             return 0
         held_ns = max(0, now_ns - self.held_at_ns)

@@ -21,6 +21,7 @@ def finite_float(name: str, value: Any, *, minimum: Optional[float] = None,
         value: anything float() accepts except bool (numpy scalars included).
         minimum: lower bound; ``strict_minimum`` makes it exclusive.
         maximum: inclusive upper bound.
+        strict_minimum: ``minimum`` itself is refused.
     """
     if isinstance(value, bool):
         raise ParameterError(f'{name}: expected a number, got {value!r}')

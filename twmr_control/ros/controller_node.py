@@ -28,15 +28,30 @@ from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
-from twmr_control.core.controller import (CONTROLLER_SCHEMA, ControllerState, ControlOutput,
-                                          control_step, controller_config_from_parameters)
+from twmr_control.core.controller import (
+    control_step,
+    controller_config_from_parameters,
+    CONTROLLER_SCHEMA,
+    ControllerState,
+    ControlOutput,
+)
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.pairing import Odometry as OdometrySample, OdometryPairing, Pair
+from twmr_control.core.pairing import Odometry as OdometrySample
+from twmr_control.core.pairing import OdometryPairing, Pair
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.trajectory import ReferencePoint
 from twmr_control.ros.conversions import read_odometry
-from twmr_control.ros.node import (ACCEPT, CONTROL_QOS, current_values, declare_schema,
-                                   LATCHED_QOS, refuse, run_node, STREAM_QOS, TwmrNode)
+from twmr_control.ros.node import (
+    ACCEPT,
+    CONTROL_QOS,
+    current_values,
+    declare_schema,
+    LATCHED_QOS,
+    refuse,
+    run_node,
+    STREAM_QOS,
+    TwmrNode,
+)
 
 # t [s] is for reading; stamp_sec and stamp_nanosec give the odometry stamp exactly (a float
 # t loses ~240 ns at wall-clock times), step counts the state messages (0, 1, …) so that a
@@ -126,9 +141,11 @@ class ControllerNode(TwmrNode):
         return ACCEPT
 
     def _subscribe_odometry(self) -> None:
-        """Read ``odom`` with ``odom_qos``; on a change the new reader is made first and what
-        waits in the old one is taken before it goes, so only a message in flight at that
-        instant, before the new reader is matched, can be lost."""
+        """Read ``odom`` with ``odom_qos``; on a change, make the new reader first.
+
+        What waits in the old reader is taken before it goes, so only a message in flight at
+        that instant, before the new reader is matched, can be lost.
+        """
         old = self._odom_sub
         if old is not None and old.qos_profile == self._odom_qos:
             return
@@ -224,6 +241,7 @@ class ControllerNode(TwmrNode):
 
 
 def main(args: Optional[List[str]] = None) -> int:
+    """The ``controller_node`` executable (``twmr_control.ros.node.run_node``)."""
     return run_node(ControllerNode, args)
 
 

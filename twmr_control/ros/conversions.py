@@ -9,13 +9,13 @@ from typing import Any, Tuple
 from twmr_control.core.time import NS_PER_S
 
 
-
 def ns_to_stamp(stamp: Any, t_ns: int) -> None:
     """Write integer nanoseconds into a builtin_interfaces/Time in place."""
     stamp.sec, stamp.nanosec = divmod(t_ns, NS_PER_S)
 
 
 def stamp_to_ns(stamp: Any) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
     return stamp.sec * NS_PER_S + stamp.nanosec
 
 

@@ -8,21 +8,33 @@ import signal
 import sys
 from typing import Any, Callable, Mapping, Optional, Sequence, Tuple
 
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 import rclpy
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from twmr_control.core.errors import ParameterError, TwmrError
-from twmr_control.core.parameters import (Flat, node_parameters, paper_config_path,
-                                          read_parameter_file)
+from twmr_control.core.parameters import (
+    Flat,
+    node_parameters,
+    paper_config_path,
+    read_parameter_file,
+)
 from twmr_control.core.schema import FROM_CONFIG, IMPLICIT, Param, Schema
 
 RCLError = rclpy_implementation.RCLError
@@ -66,11 +78,13 @@ class TwmrNode(Node):
         self._events = qos_event_warnings
 
     def publisher(self, msg_type: Any, topic: str, qos: Any) -> Any:
+        """``create_publisher``, without the default QoS-event handlers when so built."""
         extra = {} if self._events else {
             'event_callbacks': PublisherEventCallbacks(use_default_callbacks=False)}
         return self.create_publisher(msg_type, topic, qos, **extra)
 
     def subscription(self, msg_type: Any, topic: str, callback: Any, qos: Any) -> Any:
+        """``create_subscription``, without the default QoS-event handlers when so built."""
         extra = {} if self._events else {
             'event_callbacks': SubscriptionEventCallbacks(use_default_callbacks=False)}
         return self.create_subscription(msg_type, topic, callback, qos, **extra)
@@ -131,8 +145,10 @@ def descriptor(description: str, kind: Optional[int] = None, *,
 
 
 def packaged_config(schema: Schema) -> Flat:
-    """The node's section (with ``/**``) of the installed config/paper.yaml, read only when
-    the schema has ``FROM_CONFIG`` defaults."""
+    """The node's section (with ``/**``) of the installed config/paper.yaml.
+
+    Read only when the schema has ``FROM_CONFIG`` defaults.
+    """
     if all(param.default is not FROM_CONFIG for param in schema):
         return {}
     return node_parameters(read_parameter_file(paper_config_path()), schema.node)
@@ -198,16 +214,21 @@ ACCEPT = SetParametersResult(successful=True)
 
 
 class StopFlag:
-    """A SIGINT/SIGTERM handler that only sets a flag: a loop checks ``is_set()`` and ends
-    cleanly, so no exception lands in the middle of, say, a bag write."""
+    """A SIGINT/SIGTERM handler that only sets a flag.
+
+    A loop checks ``is_set()`` and ends cleanly, so no exception lands in the middle of, say,
+    a bag write.
+    """
 
     def __init__(self) -> None:
         self.requested = False
 
     def __call__(self, signum: int, frame: Any) -> None:
+        """The signal handler: set the flag."""
         self.requested = True
 
     def is_set(self) -> bool:
+        """Whether a stop was asked for."""
         return self.requested
 
 

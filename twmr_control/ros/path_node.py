@@ -39,6 +39,7 @@ from twmr_control.core.trajectory_clock import at_rest, TrajectoryClock
 from twmr_control.ros.conversions import fill_odometry, yaw_to_quaternion
 from twmr_control.ros.node import declare_schema, LATCHED_QOS, run_node, TwmrNode
 
+
 class PathNode(TwmrNode):
     """Publishes ``Trajectory.sample`` (module docstring)."""
 
@@ -122,6 +123,7 @@ class PathNode(TwmrNode):
 
 
 def main(args: Optional[List[str]] = None) -> int:
+    """The ``path_node`` executable (``twmr_control.ros.node.run_node``)."""
     return run_node(PathNode, args)
 
 

@@ -33,10 +33,6 @@ class Disturbance(NamedTuple):
     step: Tuple[Any, Any] = (0.0, 0.0)
     step_time_s: Any = 0.0
 
-    @property
-    def is_zero(self) -> bool:
-        return self.kind == 'none'
-
     def at(self, t: float, xp: Any = SCALAR) -> Tuple[Any, Any]:
         """f(t) at time t [s]."""
         if self.kind == 'none':
