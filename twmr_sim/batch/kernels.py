@@ -18,7 +18,7 @@ import math
 import os
 from pathlib import Path
 import types
-from typing import Any, Callable, Optional
+from typing import Any, Callable, NamedTuple, Optional
 import warnings
 
 import numpy as np
@@ -33,8 +33,48 @@ _kernel: Optional[Callable[..., None]] = None
 _loaded = False
 
 
+class LaneCoefficients(NamedTuple):
+    """The variants' ``PlantCoefficients`` packed as ``hold_lanes`` takes them.
+
+    Attributes:
+        A: (4, N) float64, the entries of the 2×2 ``A`` row-major as rows.
+        C: (4, N) float64, ``C`` likewise.
+        F: (4, N) float64, ``F`` likewise.
+        b: (N,) float64 [m].
+        r: (N,) float64 [m].
+    """
+
+    A: np.ndarray
+    C: np.ndarray
+    F: np.ndarray
+    b: np.ndarray
+    r: np.ndarray
+
+
+class LaneDisturbance(NamedTuple):
+    """The variants' ``CodedDisturbance`` of one kind packed as ``hold_lanes`` takes it.
+
+    Attributes:
+        code: ``integrator.DISTURBANCE_CODES`` of the shared kind.
+        offset: (2, N) float64 [m/s², rad/s²].
+        amplitude: (2, N) float64 [m/s², rad/s²].
+        frequency_hz: (N,) float64 [Hz].
+        phase_rad: (N,) float64 [rad].
+        step: (2, N) float64 [m/s², rad/s²].
+        step_time_s: (N,) float64 [s].
+    """
+
+    code: int
+    offset: np.ndarray
+    amplitude: np.ndarray
+    frequency_hz: np.ndarray
+    phase_rad: np.ndarray
+    step: np.ndarray
+    step_time_s: np.ndarray
+
+
 def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
-               coefficients: PlantCoefficients, disturbance: CodedDisturbance, t0: float,
+               coefficients: LaneCoefficients, disturbance: LaneDisturbance, t0: float,
                step: float, substeps: int) -> None:
     """Run ``integrator.rk4_hold`` for every variant j, in place on ``state[:, j]``.
 
@@ -42,10 +82,8 @@ def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
         state: (7, N) float64, rows as ``dynamics.State``; overwritten with the result.
         tau_r: (N,) held right wheel torques [N·m].
         tau_l: (N,) held left wheel torques [N·m].
-        coefficients: the variants' ``PlantCoefficients``: ``A``, ``C``, ``F`` as (4, N)
-            arrays (row-major entries as rows), ``b`` and ``r`` as (N,) arrays [m].
-        disturbance: the variants' disturbance of one kind: ``offset``, ``amplitude``,
-            ``step`` as (2, N) arrays, the other numbers as (N,) arrays.
+        coefficients: the variants' plant coefficients.
+        disturbance: the variants' disturbance of one kind.
         t0: time at the start of the hold [s].
         step: RK4 step [s].
         substeps: number of RK4 steps.
@@ -104,7 +142,9 @@ def _compile() -> Optional[Callable[..., None]]:
         warnings.warn(f'twmr_sim.batch.kernels: numba is installed but does not import ({exc}); '
                       'the batch engine uses its numpy plant', RuntimeWarning, stacklevel=3)
         return None
-    if numba.config.DISABLE_JIT:
+    # numba.config defines its options at import time through globals() (_EnvReloader), so
+    # numba's own typing does not declare them
+    if numba.config.DISABLE_JIT:  # type: ignore[attr-defined]
         return None
     # not cached itself: hold_lanes' cache entry holds its machine code
     _rk4_hold = numba.njit(cache=False)(integrator.rk4_hold)
@@ -119,7 +159,7 @@ def _compile() -> Optional[Callable[..., None]]:
     return _jit(numba, lanes)
 
 
-def _jit(numba: Any, function: Callable[..., Any]) -> Any:
+def _jit(numba: Any, function: Callable[..., Any]) -> Callable[..., Any]:
     """Return ``numba.njit(cache=True)(function)``, uncached when there is nowhere to cache.
 
     Args:
@@ -130,14 +170,15 @@ def _jit(numba: Any, function: Callable[..., Any]) -> Any:
         The compiled dispatcher.
     """
     try:
-        return numba.njit(cache=True)(function)
+        compiled: Callable[..., Any] = numba.njit(cache=True)(function)
     except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
         # one message for every function, so that Python shows it once per process
         warnings.warn(f'twmr_sim.batch.kernels: numba finds no writable cache folder for '
                       f'{Path(integrator.__file__).parent}; the batch plant is compiled anew in '
                       'every process (a few seconds). Set NUMBA_CACHE_DIR to a writable '
                       'folder to keep it.', RuntimeWarning)
-        return numba.njit(cache=False)(function)
+        compiled = numba.njit(cache=False)(function)
+    return compiled
 
 
 def _source_digest(path: Optional[str]) -> Optional[str]:

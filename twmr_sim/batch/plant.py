@@ -42,9 +42,10 @@ def plant_hold(coefficients: PlantCoefficients, disturbance: Disturbance, step: 
                                       coefficients, disturbance, xp=NUMPY)
         return advance_numpy
 
-    lanes = PlantCoefficients(*(np.array(entry, dtype=float) for entry in coefficients))
+    lanes = kernels.LaneCoefficients(
+        *(np.array(entry, dtype=float) for entry in coefficients))
     coded = CodedDisturbance.from_disturbance(disturbance)
-    lane_disturbance = CodedDisturbance(
+    lane_disturbance = kernels.LaneDisturbance(
         coded.code, *(np.array(value, dtype=float) for value in coded[1:]))
 
     def advance_compiled(state: np.ndarray, tau_r: Any, tau_l: Any, t0: float) -> None:
