@@ -3,7 +3,7 @@
 """Stacking of variants: one parameter set whose numbers are (N,) arrays of the variants'."""
 from __future__ import annotations
 
-from typing import Any, Sequence, Tuple
+from typing import Any, overload, Sequence, Tuple
 
 import numpy as np
 
@@ -19,9 +19,35 @@ def _stack(values: Sequence[Any]) -> np.ndarray:
     return np.array(values, dtype=float)
 
 
+@overload
+def _stack_entries(entries: Sequence[Tuple[Any, Any]]) -> Tuple[np.ndarray, np.ndarray]: ...
+
+
+@overload
+def _stack_entries(entries: Sequence[Tuple[Any, Any, Any, Any]]
+                   ) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]: ...
+
+
 def _stack_entries(entries: Sequence[Tuple[Any, ...]]) -> Tuple[np.ndarray, ...]:
     """Return ``[(a1, b1), (a2, b2)]`` as ``(array([a1, a2]), array([b1, b2]))``."""
     return tuple(_stack(column) for column in zip(*entries))
+
+
+def _stack_gains(gains: Sequence[Gains]) -> Gains:
+    """Return the variants' gains as one ``Gains`` of (N,) arrays.
+
+    ``Gains`` declares one robot's floats; the controller's arithmetic runs on (N,) arrays
+    just as well (``twmr_control.core.array_math``), so the arrays go in typed ``Any``.
+    """
+    def lanes(values: Sequence[float]) -> Any:
+        return _stack(values)
+
+    def pairs(values: Sequence[Tuple[float, float]]) -> Tuple[Any, Any]:
+        return _stack_entries(values)
+
+    return Gains(C1=lanes([g.C1 for g in gains]), C2=lanes([g.C2 for g in gains]),
+                 C3=lanes([g.C3 for g in gains]), Q=pairs([g.Q for g in gains]),
+                 P=pairs([g.P for g in gains]), K_v=pairs([g.K_v for g in gains]))
 
 
 def stack_plant_coefficients(scenarios: Sequence[Scenario]) -> PlantCoefficients:
@@ -52,15 +78,9 @@ def stack_controllers(scenarios: Sequence[Scenario]) -> ControllerConfig:
     """
     first = scenarios[0].controller
     maps = [TorqueMap.from_robot(s.controller.model) for s in scenarios]
-    gains = [s.controller.gains for s in scenarios]
-    stacked_gains = Gains(
-        C1=_stack([g.C1 for g in gains]), C2=_stack([g.C2 for g in gains]),
-        C3=_stack([g.C3 for g in gains]),
-        Q=_stack_entries([g.Q for g in gains]),  # type: ignore[arg-type]
-        P=_stack_entries([g.P for g in gains]),  # type: ignore[arg-type]
-        K_v=_stack_entries([g.K_v for g in gains]))  # type: ignore[arg-type]
     return ControllerConfig(
-        gains=stacked_gains, model=first.model, law=first.law, switching=first.switching,
+        gains=_stack_gains([s.controller.gains for s in scenarios]), model=first.model,
+        law=first.law, switching=first.switching,
         boundary_layer=first.boundary_layer, torque_limit_nm=first.torque_limit_nm,
         rate_hz=first.rate_hz,
         torque_map=TorqueMap(_stack_entries([m.G for m in maps]),
@@ -79,9 +99,9 @@ def stack_disturbances(scenarios: Sequence[Scenario]) -> Disturbance:
     each = [s.plant.disturbance for s in scenarios]
     return Disturbance(
         kind=each[0].kind,
-        offset=_stack_entries([d.offset for d in each]),  # type: ignore[arg-type]
-        amplitude=_stack_entries([d.amplitude for d in each]),  # type: ignore[arg-type]
+        offset=_stack_entries([d.offset for d in each]),
+        amplitude=_stack_entries([d.amplitude for d in each]),
         frequency_hz=_stack([d.frequency_hz for d in each]),
         phase_rad=_stack([d.phase_rad for d in each]),
-        step=_stack_entries([d.step for d in each]),  # type: ignore[arg-type]
+        step=_stack_entries([d.step for d in each]),
         step_time_s=_stack([d.step_time_s for d in each]))

@@ -34,7 +34,7 @@ class PlantCoefficients(NamedTuple):
         a = _inv(_mul(inertia_entries(robot), wheel))
         c = _mul(a, _mul(coriolis_entries(robot), wheel))
         f = tuple(wheel_friction * entry for entry in _mul(a, wheel))
-        return cls(a, c, f, robot.b, robot.r)  # type: ignore[arg-type]
+        return cls(a, c, f, robot.b, robot.r)
 
 
 
