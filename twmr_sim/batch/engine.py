@@ -10,7 +10,7 @@ by one through ``run_offline``.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, Callable, cast, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -204,7 +204,7 @@ def simulate_chunk(scenarios: Sequence[Scenario],
         """Fold ``count`` buffered samples into the metrics and retire failed variants."""
         block = buffers[:, :count]
         finite = np.isfinite(block[:len(WATCHED)])         # (quantity, row, variant)
-        bad_rows = ~finite.all(axis=0)
+        bad_rows = cast(np.ndarray, ~finite.all(axis=0))  # numpy's stub: bool or array
         new = bad_rows.any(axis=0) & ~failed
         if new.any():
             for lane in np.flatnonzero(new):

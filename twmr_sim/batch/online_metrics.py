@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, cast, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -25,7 +25,7 @@ def _running_sum(values: np.ndarray, axis: int = 0) -> np.ndarray:
     Returns:
         ``values`` summed over ``axis``.
     """
-    return np.take(np.add.accumulate(values, axis=axis), -1, axis=axis)
+    return cast(np.ndarray, np.take(np.add.accumulate(values, axis=axis), -1, axis=axis))
 
 
 def _or_none(value: float) -> Optional[float]:

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, List, Mapping, Tuple
+from typing import Any, cast, List, Mapping, Tuple
 import zlib
 
 import numpy as np
@@ -55,7 +55,7 @@ class Distribution:
             drawn = np.exp(rng.uniform(np.log(self.args[0]), np.log(self.args[1]), size=size))
         else:
             drawn = rng.normal(self.args[0], self.args[1], size=size)
-        return drawn.tolist()
+        return cast(List[Any], drawn.tolist())  # numpy's stub: Any
 
     def representatives(self) -> List[Any]:
         """Return the values checked against the scenario's validation before anything runs.
