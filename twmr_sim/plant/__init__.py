@@ -1,3 +1,3 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The simulated robot (pure): equations of motion, RK4, disturbances, odometry faults, watchdog."""
+"""The simulated robot (pure): dynamics, RK4, disturbances, odometry faults, watchdog."""

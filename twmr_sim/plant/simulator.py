@@ -137,8 +137,9 @@ class Plant:
         k ≈ 251 N·m·s/rad, slow time constant ≈ 8 ms). Recomputed once per hold instead
         (h = 10 ms) the same bound gives a ten times softer brake.
         """
-        a, c, _, _ = inertia_entries(self.config.robot)
-        return (a - abs(c)) / (2.0 * self._step_ns * 1e-9)
+        a, c, _, _ = inertia_entries(self.config.robot)  # floats: one robot
+        gain: float = (a - abs(c)) / (2.0 * self._step_ns * 1e-9)
+        return gain
 
     def timeout_torque(self, action: str, brake_torque_nm: float) -> Tuple[float, float]:
         """The wheel torques [N·m] the timeout ``action`` applies at the current state.
@@ -203,7 +204,8 @@ def plant_config_from_parameters(flat: Mapping[str, Any],
     return PlantConfig(
         robot=RobotParameters(**subtree(values, 'robot')),
         rate_hz=rate,
-        initial_pose=Pose2D.from_mapping(subtree(values, 'initial_pose'), f'{prefix}.initial_pose'),
+        initial_pose=Pose2D.from_mapping(subtree(values, 'initial_pose'),
+                                         f'{prefix}.initial_pose'),
         disturbance=Disturbance.from_mapping(subtree(values, 'disturbance'),
                                              f'{prefix}.disturbance'),
         torque_limit_nm=values['torque_limit_nm'],
