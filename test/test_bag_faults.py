@@ -16,7 +16,7 @@ import yaml
 
 from twmr_sim.cli import main as cli
 from twmr_sim.bag.reader import BagReader, parse_offered_qos
-from twmr_sim.bag.recorder import BagWriter, WriterOptions
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.errors import BagError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]

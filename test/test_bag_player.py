@@ -36,7 +36,7 @@ from twmr_sim.bag.player import (
 )
 from twmr_sim.bag.player_node import play_bag, PlayerNode
 from twmr_sim.bag.reader import BagMessage, BagReader, message_type
-from twmr_sim.bag.recorder import BagWriter, WriterOptions
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.bag.recorder_node import RecorderNode
 from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError

@@ -36,13 +36,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
 from twmr_sim.bag.reader import BagReader, deserialize
-from twmr_sim.bag.recorder import (
-    BagWriter,
-    load_metadata,
-    qos_yaml,
-    request_qos,
-    WriterOptions,
-)
+from twmr_sim.bag.metadata import load_metadata
+from twmr_sim.bag.qos import qos_yaml, request_qos
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.bag.recorder_node import DEFAULT_TOPICS, RecorderNode
 from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError

@@ -5,8 +5,10 @@
 Modules:
     reader: open a bag directory or a lone ``.mcap`` file, iterate messages in time order
         (no rclpy).
-    recorder: ``BagWriter``, the rosbag2 bag writer (metadata version 9, MCAP storage,
-        bounded loss after SIGKILL, optional splitting) (no rclpy).
+    writer: ``BagWriter`` and ``WriterOptions``: write a bag (metadata version 9, MCAP storage).
+    metadata: load and write a bag directory's ``metadata.yaml``.
+    qos: offered QoS as bags record it, the QoS a recorder requests.
+    message_definitions: a type's ``ros2msg`` definition and ``RIHS01`` hash for the schemas.
     recorder_node: ``RecorderNode``, the rclpy node that records topics into a ``BagWriter``.
     player: playback timing and QoS choices (no rclpy).
     player_node: ``PlayerNode`` and ``play_bag``, which publish a bag with its original timing.

@@ -22,7 +22,7 @@ Used in-process (the simulation adds it to its executor)::
 
 As a process: ``recorder_node --ros-args -p output:=DIR -p topics:="[odom, path]"``; SIGINT or
 SIGTERM close the bag and exit with 0. The loss bound after SIGKILL is the writer's (see
-``twmr_sim.bag.recorder``): what was taken more than ``flush_period`` before the kill, or
+``twmr_sim.bag.writer``): what was taken more than ``flush_period`` before the kill, or
 before the last ``chunk_size`` bytes, is in the bag.
 """
 from __future__ import annotations
@@ -50,18 +50,11 @@ from rclpy.subscription import Subscription
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.validate_topic_name import validate_topic_name
-from rosbags.interfaces import (
-    Qos,
-    QosDurability,
-    QosHistory,
-    QosLiveliness,
-    QosReliability,
-    QosTime,
-)
 
 from twmr_sim.bag import one_line
 from twmr_sim.bag.reader import message_type, MissingMessageTypeError
-from twmr_sim.bag.recorder import BagWriter, request_qos, WriterOptions
+from twmr_sim.bag.qos import qos_from_profile, request_qos
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.ros.node import descriptor, StopFlag
 
@@ -84,33 +77,6 @@ DEFAULT_TOPICS = (
     '/parameter_events',
     '/rosout',
 )
-
-
-def _enum(enum_type: Any, value: Any, unknown: Any) -> Any:
-    try:
-        return enum_type(int(value))
-    except (TypeError, ValueError):
-        return unknown
-
-
-def _qos_time(duration: Any) -> QosTime:
-    seconds, nanoseconds = divmod(int(duration.nanoseconds), 1_000_000_000)
-    return QosTime(seconds, nanoseconds)
-
-
-def offered_qos(profile: QoSProfile) -> Qos:
-    """Convert a publisher's QoS as the graph reports it to rosbags' form (for metadata)."""
-    return Qos(
-        _enum(QosHistory, profile.history, QosHistory.UNKNOWN),
-        int(profile.depth),
-        _enum(QosReliability, profile.reliability, QosReliability.UNKNOWN),
-        _enum(QosDurability, profile.durability, QosDurability.UNKNOWN),
-        _qos_time(profile.deadline),
-        _qos_time(profile.lifespan),
-        _enum(QosLiveliness, profile.liveliness, QosLiveliness.UNKNOWN),
-        _qos_time(profile.liveliness_lease_duration),
-        bool(profile.avoid_ros_namespace_conventions),
-    )
 
 
 def _type_hash(info: TopicEndpointInfo) -> str:
@@ -298,7 +264,7 @@ class RecorderNode(Node):
             self.get_logger().warning(
                 f'not recording topic {name}: its type {type_name} is not installed')
             return False
-        offered = [offered_qos(p.qos_profile) for p in publishers]
+        offered = [qos_from_profile(p.qos_profile) for p in publishers]
         choice = request_qos(offered, self.queue_depth)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=choice.depth,

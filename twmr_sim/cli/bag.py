@@ -73,7 +73,7 @@ def register(subparsers: Any) -> None:
 
 def _record(args: argparse.Namespace) -> int:
     from twmr_sim.bag.reader import BagReader
-    from twmr_sim.bag.recorder import WriterOptions
+    from twmr_sim.bag.writer import WriterOptions
     from twmr_sim.errors import BagError
     from twmr_control.core.errors import ParameterError
 

@@ -1,37 +1,9 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The rosbag2 bag writer behind the recorder (no rclpy).
+"""The rosbag2 bag writer (metadata version 9, MCAP storage; no rclpy).
 
-``BagWriter`` is a ``rosbags.rosbag2.Writer`` (metadata version 9, MCAP storage) extended with
-what rosbags leaves out: bounded loss after a crash, splitting into several files, rosbag2's
-file naming and the MCAP channel metadata rosbag2 writes. A bag directory ``NAME/`` holds
-``NAME_0.mcap``, ``NAME_1.mcap``, … and, once closed, ``metadata.yaml``.
-
-Loss bound after SIGKILL (or any crash of the recording process):
-    Messages are collected in an in-memory MCAP chunk. The chunk is closed, written and
-    flushed to the operating system (``flush()``, no ``fsync``) as soon as it holds
-    ``chunk_size`` bytes [default 256 KiB] or its oldest message is ``flush_period`` old
-    [default 1.0 s]; the age is checked on every write and by the caller's timer
-    (``flush_if_due``; ``RecorderNode`` runs it every ``flush_period / 4``). A process killed
-    at any moment therefore loses only the open chunk: at most ``chunk_size`` bytes of records,
-    and nothing received more than ``flush_period`` (+ one timer period, + however long the
-    executor was busy elsewhere) before the kill. ``twmr_sim.bag.reader`` reads the rest of
-    such a file (complete chunks before the cut); the bag then has no ``metadata.yaml`` and
-    its last file no summary. Data flushed this way survives the death of the process, not a
-    power cut (the OS page cache is not synced).
-
-Clean close (``close()``, context-manager exit, ``RecorderNode.destroy_node()``) writes the
-last chunk, each file's summary, index and footer, and ``metadata.yaml`` (through a temporary
-file and ``os.replace``, so it is never half-written).
-
-Metadata follows rosbag2 version 9: ``offered_qos_profiles`` is a YAML sequence with policy
-names (``reliable``, ``transient_local``, …) in ``metadata.yaml`` and a YAML string of the same
-in each MCAP channel's metadata, beside ``topic_type_hash``.
-
-The writer is not thread-safe: call it from one thread (one executor) at a time.
-
-The MCAP storage reuses rosbags' ``McapWriter`` (its chunk, index and summary code) and sets
-its attributes itself; that ties this module to rosbags 0.11, which the tests cover.
+A bag directory ``NAME/`` holds ``NAME_0.mcap``, ``NAME_1.mcap``, … and, once closed,
+``metadata.yaml``. The writer is not thread-safe: call it from one thread at a time.
 """
 from __future__ import annotations
 
@@ -43,20 +15,11 @@ import math
 import numbers
 import os
 from pathlib import Path
-import re
 import struct
-import sys
-import threading
 import time
-from typing import Any, cast, Literal, Mapping, NamedTuple, Optional, Sequence
+from typing import Any, Optional, Sequence
 
-from rosbags.interfaces import (
-    Connection,
-    ConnectionExtRosbag2,
-    Qos,
-    QosDurability,
-    QosReliability,
-)
+from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.errors import WriterError
@@ -69,21 +32,15 @@ from rosbags.rosbag2.storage_mcap import (
     write_record,
     write_string,
 )
-import yaml
 
-from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError
+from twmr_sim.bag.message_definitions import message_definition
+from twmr_sim.bag.metadata import WRITTEN_VERSION, write_metadata, yaml_text
+from twmr_sim.bag.qos import qos_yaml
+from twmr_sim.errors import BagError
 
-__all__ = [
-    'BagWriter',
-    'SubscriptionQos',
-    'WriterOptions',
-    'message_definition',
-    'qos_yaml',
-    'request_qos',
-]
+__all__ = ['BagWriter', 'WriterOptions']
 
-METADATA_VERSION: Literal[9] = 9
 _MAX_TIME = 2**63 - 1
 # rosbags' own writer closes a chunk above 1 MiB whatever is asked, without flushing.
 _MAX_CHUNK_SIZE = 2**20
@@ -93,9 +50,6 @@ _MIN_CHUNK_SIZE = 1024
 _NO_HASH = 'RIHS01_' + '0' * 64
 _MESSAGE_HEADER = struct.Struct('<BQHIQQ')
 _OP_MESSAGE = 0x05
-_PRIMITIVES = frozenset({
-    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
-    'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'})
 
 
 @dataclass(frozen=True)
@@ -144,142 +98,10 @@ def _check_float(name: str, value: Any, low: float, high: float) -> None:
                              f'found {value!r}')
 
 
-class SubscriptionQos(NamedTuple):
-    """The QoS a recorder requests for one topic."""
-
-    reliable: bool
-    transient_local: bool
-    depth: int
-
-
-def request_qos(offered: Sequence[Qos], depth: int = 1000) -> SubscriptionQos:
-    """Choose the subscription QoS that matches every publisher offering ``offered``.
-
-    Reliable only if every publisher is reliable (a reliable request would not match a
-    best-effort publisher); transient-local only if every publisher is (so latched messages
-    such as a path are received, and a volatile publisher is not refused).
-
-    Args:
-        offered: The publishers' offered profiles (empty: none known yet).
-        depth: Keep-last history depth [messages].
-    """
-    reliable = all(q.reliability == QosReliability.RELIABLE for q in offered)
-    transient_local = bool(offered) and all(
-        q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
-    return SubscriptionQos(reliable, transient_local, int(depth))
-
-
-def qos_yaml(profiles: Sequence[Qos]) -> str:
-    """Offered profiles as the YAML string rosbag2 (version 9) puts in MCAP channel metadata."""
-    if not profiles:
-        return ''
-    return str(yaml.safe_dump(dump_qos_v9(list(profiles)), sort_keys=False,
-                              default_flow_style=False)).strip()
-
-
-# --- message definitions ------------------------------------------------------------------
-
-_typestore_lock = threading.Lock()
-_typestore: Any = None
-
-
-def _get_typestore() -> Any:
-    global _typestore
-    if _typestore is None:
-        from rosbags.typesys import get_typestore, Stores
-
-        _typestore = get_typestore(Stores.ROS2_JAZZY)
-    return _typestore
-
-
-def _share_directories() -> list[Path]:
-    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    prefixes.append(sys.prefix)
-    return [Path(p) / 'share' for p in dict.fromkeys(prefixes)]
-
-
-def _find_msg_file(type_name: str) -> Optional[Path]:
-    package, kind, leaf = type_name.split('/')
-    for share in _share_directories():
-        candidate = share / package / kind / f'{leaf}.msg'
-        if candidate.is_file():
-            return candidate
-    return None
-
-
-def _msg_dependencies(text: str, package: str) -> set[str]:
-    """Message types that a ``.msg`` text refers to, as ``pkg/msg/Type``."""
-    found = set()
-    for line in text.splitlines():
-        line = line.split('#', 1)[0].strip()
-        if not line:
-            continue
-        field_type = re.split(r'\s+', line, maxsplit=1)[0]
-        field_type = re.sub(r'\[.*\]$', '', field_type)
-        field_type = field_type.split('<=', 1)[0]
-        if field_type in _PRIMITIVES or '=' in field_type:
-            continue
-        if field_type == 'Header':
-            found.add('std_msgs/msg/Header')
-        elif '/' in field_type:
-            parts = field_type.split('/')
-            found.add(f'{parts[0]}/msg/{parts[-1]}')
-        else:
-            found.add(f'{package}/msg/{field_type}')
-    return found
-
-
-def _register_from_share(store: Any, type_name: str) -> bool:
-    """Register ``type_name`` and what it uses from installed ``.msg`` files."""
-    from rosbags.typesys import get_types_from_msg
-
-    todo, texts = [type_name], {}
-    while todo:
-        name = todo.pop()
-        if name in texts or name in store.fielddefs:
-            continue
-        path = _find_msg_file(name)
-        if path is None:
-            return False
-        texts[name] = path.read_text(encoding='utf-8')
-        todo.extend(_msg_dependencies(texts[name], name.split('/')[0]))
-    types: dict[str, Any] = {}
-    for name, text in texts.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return True
-
-
-def message_definition(type_name: str) -> tuple[str, str]:
-    """Return the ``ros2msg`` definition (with dependencies) and ``RIHS01_…`` hash of a type.
-
-    Known Jazzy types come from rosbags' type store; others from installed ``.msg`` files
-    (``share/<pkg>/msg`` under ``AMENT_PREFIX_PATH`` or this Python's prefix).
-
-    Returns:
-        ``(definition, hash)``; ``('', '')`` where the type cannot be found.
-    """
-    from rosbags.typesys import TypesysError
-
-    with _typestore_lock:
-        store = _get_typestore()
-        if type_name not in store.fielddefs:
-            try:
-                if not _register_from_share(store, type_name):
-                    return '', ''
-            except (TypesysError, OSError, ValueError, KeyError):
-                return '', ''
-        try:
-            definition, _ = store.generate_msgdef(type_name, ros_version=2)
-            return definition, store.hash_rihs01(type_name)
-        except (TypesysError, KeyError, ValueError):
-            return '', ''
-
-
 # --- storage --------------------------------------------------------------------------------
 
 
-class _McapFile(McapWriter):
+class _McapFileWriter(McapWriter):
     """rosbags' MCAP storage with a chosen file name, chunk size and flush period.
 
     A message record is written to the open chunk with one ``write`` call, so an exception
@@ -409,9 +231,9 @@ class BagWriter(Writer):
         path = Path(path)
         if path.exists():
             raise BagError(f'{path}: exists already (a recording never overwrites a bag)')
-        super().__init__(path, version=METADATA_VERSION, storage_plugin=StoragePlugin.MCAP)
+        super().__init__(path, version=WRITTEN_VERSION, storage_plugin=StoragePlugin.MCAP)
         self.options = options or WriterOptions()
-        self.storage: Optional[_McapFile] = None
+        self.storage: Optional[_McapFileWriter] = None
         self._finished_files: list[_FileStats] = []
         self._file: Optional[_FileStats] = None
         self._by_topic: dict[str, Connection] = {}
@@ -434,11 +256,12 @@ class BagWriter(Writer):
                            ) from None
         self.storage = self._new_file()
 
-    def _new_file(self) -> _McapFile:
+    def _new_file(self) -> _McapFileWriter:
         index = len(self._finished_files)
         name = f'{self.path.name}_{index}.mcap'
         self._file = _FileStats(name)
-        return _McapFile(self.path / name, self.options.chunk_size, self.options.flush_period)
+        return _McapFileWriter(self.path / name, self.options.chunk_size,
+                               self.options.flush_period)
 
     @property
     def is_open(self) -> bool:
@@ -466,7 +289,7 @@ class BagWriter(Writer):
         self._finished_files.append(self._file)
         self._file = None
         self._closed = True
-        self._write_metadata()
+        write_metadata(self.path, self._info())
 
     def abort(self) -> None:
         """Stop writing without summary or metadata (leaves what a crash would)."""
@@ -619,27 +442,5 @@ class BagWriter(Writer):
         }
 
     def _info_yaml(self, extra: Optional[_FileStats] = None) -> str:
-        return str(yaml.safe_dump(self._info(extra), sort_keys=False,
-                                  default_flow_style=False)).strip()
+        return yaml_text(self._info(extra))
 
-    def _write_metadata(self) -> None:
-        document = {'rosbag2_bagfile_information': self._info()}
-        text = yaml.safe_dump(document, sort_keys=False, default_flow_style=False)
-        temporary = self.metapath.with_suffix('.yaml.tmp')
-        with temporary.open('w', encoding='utf-8') as stream:
-            stream.write(text)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(temporary, self.metapath)
-
-
-def load_metadata(path: 'str | os.PathLike[str]') -> Mapping[str, Any]:
-    """Return the ``rosbag2_bagfile_information`` mapping of a bag directory."""
-    metadata_file = Path(path) / 'metadata.yaml'
-    try:
-        document = yaml.safe_load(metadata_file.read_text(encoding='utf-8'))
-    except (OSError, yaml.YAMLError) as exc:
-        raise BagError(f'{metadata_file}: cannot be read ({exc})') from None
-    if not isinstance(document, Mapping) or 'rosbag2_bagfile_information' not in document:
-        raise BagError(f'{metadata_file}: no rosbag2_bagfile_information mapping')
-    return cast(Mapping[str, Any], document['rosbag2_bagfile_information'])
