@@ -35,7 +35,8 @@ from twmr_sim.bag.player import (
     Timeline,
 )
 from twmr_sim.bag.player_node import play_bag, PlayerNode
-from twmr_sim.bag.reader import BagMessage, BagReader, message_type
+from twmr_sim.bag.message_types import message_type
+from twmr_sim.bag.reader import BagMessage, BagReader
 from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.bag.recorder_node import RecorderNode
 from twmr_sim.errors import BagError

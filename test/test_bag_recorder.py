@@ -35,7 +35,8 @@ from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
-from twmr_sim.bag.reader import BagReader, deserialize
+from twmr_sim.bag.message_types import deserialize
+from twmr_sim.bag.reader import BagReader
 from twmr_sim.bag.metadata import load_metadata
 from twmr_sim.bag.qos import qos_yaml, request_qos
 from twmr_sim.bag.writer import BagWriter, WriterOptions

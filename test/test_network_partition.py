@@ -64,7 +64,9 @@ from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, S
 from twmr_control.ros.controller_node import NODE_DEFAULTS as CONTROLLER_DEFAULTS
 from twmr_control.ros.controller_node import STATE_FIELDS
 from twmr_control.core.tracking import tracking_error
-from twmr_sim.bag.reader import BagReader, deserialize, MCAP_MAGIC, normalize_type_name
+from twmr_sim.bag.mcap_reader import MCAP_MAGIC
+from twmr_sim.bag.message_types import deserialize, normalize_type_name
+from twmr_sim.bag.reader import BagReader
 from twmr_control.core.dynamics import inertia_matrix
 from twmr_control.ros.conversions import read_odometry, stamp_to_ns
 from twmr_control.core.parameters import load_parameters

@@ -3,8 +3,9 @@
 """rosbag2-format (MCAP storage) bags without rosbag2: reader, recorder, player.
 
 Modules:
-    reader: open a bag directory or a lone ``.mcap`` file, iterate messages in time order
-        (no rclpy).
+    reader: ``BagReader``: a bag directory or lone ``.mcap`` file, messages in time order.
+    mcap_reader: one ``.mcap`` file read through its summary or recovered after a cut.
+    message_types: type names normalised, their installed Python classes.
     writer: ``BagWriter`` and ``WriterOptions``: write a bag (metadata version 9, MCAP storage).
     metadata: load and write a bag directory's ``metadata.yaml``.
     qos: offered QoS as bags record it, the QoS a recorder requests.

@@ -45,7 +45,8 @@ from twmr_sim.bag.player import (
     schedule,
     Timeline,
 )
-from twmr_sim.bag.reader import BagReader, message_type, MissingMessageTypeError
+from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
+from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.ros.node import descriptor, StopFlag

@@ -52,7 +52,7 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.validate_topic_name import validate_topic_name
 
 from twmr_sim.bag import one_line
-from twmr_sim.bag.reader import message_type, MissingMessageTypeError
+from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.qos import qos_from_profile, request_qos
 from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_control.core.errors import ParameterError, TwmrError
