@@ -147,7 +147,7 @@ def test_cli_play_nonexistent_as_a_process():
 
 
 @pytest.mark.parametrize('argv, what', [
-    (['--rate', '-1'], 'rate must be in'),
+    (['--rate', '-1'], 'rate: expected a value > 0, got -1'),
     (['--remap', 'chatter'], 'OLD:=NEW'),
     (['--topics', '/nope'], 'topic(s) not in the bag: /nope'),
 ])

@@ -12,13 +12,14 @@ node sleeps until each is due and publishes it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
-from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Optional, Sequence
+from typing import Iterable, Iterator, Mapping, NamedTuple, Optional, Sequence
 
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
-from twmr_sim.bag.reader import BagMessage
 from twmr_control.core.errors import ParameterError
+from twmr_control.core.time import NS_PER_S
+from twmr_control.core.validation import finite_float, integer
+from twmr_sim.bag.reader import BagMessage
 
 __all__ = [
     'PlaybackQos',
@@ -33,6 +34,12 @@ __all__ = [
 
 #: ``twmr play --clock`` without a value publishes at this rate [Hz] (rosbag2's default).
 DEFAULT_CLOCK_HZ = 40.0
+#: Largest ``PlayOptions`` values (also the player node's parameter ranges).
+MAX_RATE = 1000.0
+MAX_START_OFFSET = 1e12  # [s]
+MAX_CLOCK_HZ = 10000.0  # [Hz]
+MAX_WAIT_TIMEOUT = 3600.0  # [s]
+MAX_COUNT = 1_000_000  # wait_for_subscribers [subscribers], default_depth [messages]
 
 
 def parse_remaps(items: 'Iterable[str | tuple[str, str]] | Mapping[str, str]'
@@ -53,29 +60,18 @@ def parse_remaps(items: 'Iterable[str | tuple[str, str]] | Mapping[str, str]'
                 continue
             old, separator, new = str(item).partition(':=')
             if not separator:
-                raise ParameterError(f'remap {item!r} must be of the form OLD:=NEW')
+                raise ParameterError(f'remap: expected OLD:=NEW, got {item!r}')
             pairs.append((old.strip(), new.strip()))
     seen = set()
     for old, new in pairs:
         if not old or not new or any(c.isspace() for c in old + new):
-            raise ParameterError(f'remap {old}:={new} must name two topics without spaces')
+            pair = f'{old}:={new}'
+            raise ParameterError(f'remap: expected two topic names without spaces, got {pair!r}')
         if old in seen:
-            raise ParameterError(f'topic {old} is remapped more than once')
+            raise ParameterError(f'remap: expected one remapping per topic, got {old} '
+                                 'remapped more than once')
         seen.add(old)
     return tuple(pairs)
-
-
-def _finite(name: str, value: Any, low: float, high: float, *, low_open: bool = False
-            ) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be a number, found {value!r}') from None
-    inside = (number > low if low_open else number >= low) and number <= high
-    if isinstance(value, bool) or not math.isfinite(number) or not inside:
-        bracket = '(' if low_open else '['
-        raise ParameterError(f'{name} must be in {bracket}{low}, {high}], found {value!r}')
-    return number
 
 
 @dataclass(frozen=True)
@@ -108,23 +104,23 @@ class PlayOptions:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, 'rate', _finite('rate', self.rate, 0.0, 1000.0, low_open=True))
-        set_(self, 'start_offset', _finite('start_offset', self.start_offset, 0.0, 1e12))
-        set_(self, 'clock_hz', _finite('clock_hz', self.clock_hz, 0.0, 10000.0))
-        set_(self, 'wait_timeout', _finite('wait_timeout', self.wait_timeout, 0.0, 3600.0))
+        set_(self, 'rate', finite_float('rate', self.rate, minimum=0.0, strict_minimum=True,
+                                        maximum=MAX_RATE))
+        set_(self, 'start_offset', finite_float('start_offset', self.start_offset, minimum=0.0,
+                                                maximum=MAX_START_OFFSET))
+        set_(self, 'clock_hz', finite_float('clock_hz', self.clock_hz, minimum=0.0,
+                                            maximum=MAX_CLOCK_HZ))
+        set_(self, 'wait_timeout', finite_float('wait_timeout', self.wait_timeout, minimum=0.0,
+                                                maximum=MAX_WAIT_TIMEOUT))
         if isinstance(self.topics, str):
-            raise ParameterError(f'topics must be a list of names, found {self.topics!r}')
+            raise ParameterError(f'topics: expected a list of topic names, got {self.topics!r}')
         set_(self, 'topics', tuple(str(t) for t in self.topics if str(t)))
         set_(self, 'remap', parse_remaps(self.remap))
         set_(self, 'loop', bool(self.loop))
-        for name in ('wait_for_subscribers', 'default_depth'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0 \
-                    or value > 1_000_000:
-                raise ParameterError(f'{name} must be an integer in [0, 1000000], '
-                                     f'found {value!r}')
-        if self.default_depth < 1:
-            raise ParameterError(f'default_depth must be at least 1, found {self.default_depth}')
+        set_(self, 'wait_for_subscribers', integer(
+            'wait_for_subscribers', self.wait_for_subscribers, minimum=0, maximum=MAX_COUNT))
+        set_(self, 'default_depth', integer('default_depth', self.default_depth, minimum=1,
+                                            maximum=MAX_COUNT))
 
 
 class PlaybackQos(NamedTuple):
@@ -167,7 +163,7 @@ def playback_qos(offered: Sequence[Qos], default_depth: int = 100) -> PlaybackQo
 def playback_origin(first_message_ns: int, bag_start_ns: int, start_offset_s: float) -> int:
     """Bag time [ns] at which playback starts (see the module docstring)."""
     if start_offset_s > 0.0:
-        return bag_start_ns + int(round(start_offset_s * 1e9))
+        return bag_start_ns + int(round(start_offset_s * NS_PER_S))
     return first_message_ns
 
 
@@ -188,7 +184,7 @@ class Timeline(NamedTuple):
 
     def bag_time(self, elapsed_s: float) -> int:
         """Bag time [ns] ``elapsed_s`` seconds after the start of playback."""
-        return self.origin_ns + int(round(elapsed_s * self.rate * 1e9))
+        return self.origin_ns + int(round(elapsed_s * self.rate * NS_PER_S))
 
 
 class Scheduled(NamedTuple):

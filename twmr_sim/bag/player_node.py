@@ -49,6 +49,7 @@ from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError, TwmrError
+from twmr_control.core.time import NS_PER_S
 from twmr_control.ros.node import descriptor, StopFlag
 
 __all__ = ['PlayerNode', 'PlayStats', 'main', 'play_bag']
@@ -294,7 +295,7 @@ class PlayerNode(Node):
                     break
                 if clock is not None:
                     clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(item.bag_ns,
-                                                                          1_000_000_000)
+                                                                          NS_PER_S)
                     clock.publish(clock_msg)
                     stats.clock_messages += 1
                 message = item.message

@@ -11,8 +11,6 @@ from collections import defaultdict
 from dataclasses import dataclass
 from importlib.metadata import version as package_version
 from io import BytesIO
-import math
-import numbers
 import os
 from pathlib import Path
 import struct
@@ -34,17 +32,35 @@ from rosbags.rosbag2.storage_mcap import (
 )
 
 from twmr_control.core.errors import ParameterError
+from twmr_control.core.time import NS_PER_S
+from twmr_control.core.validation import finite_float, integer
 from twmr_sim.bag.message_definitions import message_definition
 from twmr_sim.bag.metadata import WRITTEN_VERSION, write_metadata, yaml_text
 from twmr_sim.bag.qos import qos_yaml
 from twmr_sim.errors import BagError
 
-__all__ = ['BagWriter', 'WriterOptions']
+__all__ = [
+    'CHUNK_SIZE_RANGE',
+    'FLUSH_PERIOD_RANGE',
+    'MAX_BAG_DURATION',
+    'MAX_BAG_SIZE',
+    'MIN_SPLIT_SIZE',
+    'BagWriter',
+    'WriterOptions',
+]
 
 _MAX_TIME = 2**63 - 1
-# rosbags' own writer closes a chunk above 1 MiB whatever is asked, without flushing.
-_MAX_CHUNK_SIZE = 2**20
-_MIN_CHUNK_SIZE = 1024
+#: Smallest and largest ``WriterOptions.chunk_size`` [bytes]. Above 1 MiB rosbags' own writer
+#: closes a chunk whatever is asked, without flushing it.
+CHUNK_SIZE_RANGE = (1024, 2**20)
+#: Smallest and largest ``WriterOptions.flush_period`` [s].
+FLUSH_PERIOD_RANGE = (1e-3, 3600.0)
+#: Largest ``WriterOptions.max_bag_size`` [bytes].
+MAX_BAG_SIZE = 2**62
+#: Smallest ``WriterOptions.max_bag_size`` other than 0 [bytes]: four chunks of the least size.
+MIN_SPLIT_SIZE = 4 * CHUNK_SIZE_RANGE[0]
+#: Largest ``WriterOptions.max_bag_duration`` [s].
+MAX_BAG_DURATION = 1e9
 # rosbags.rosbag2.Writer insists on a hash; this stands in where none is known and is
 # replaced by '' in everything written.
 _NO_HASH = 'RIHS01_' + '0' * 64
@@ -63,6 +79,9 @@ class WriterOptions:
             0: never.
         max_bag_duration: Start a new file when a message is this much later than the
             current file's first message, in message time [s]; 0: never.
+
+    Raises:
+        ParameterError: ``NAME: expected X, got Y`` for a value out of range.
     """
 
     chunk_size: int = 256 * 1024
@@ -71,31 +90,20 @@ class WriterOptions:
     max_bag_duration: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_int('chunk_size', self.chunk_size, _MIN_CHUNK_SIZE, _MAX_CHUNK_SIZE)
-        _check_float('flush_period', self.flush_period, 1e-3, 3600.0)
-        _check_int('max_bag_size', self.max_bag_size, 0, 2**62)
-        if 0 < self.max_bag_size < 4 * _MIN_CHUNK_SIZE:
-            raise ParameterError(
-                f'max_bag_size must be 0 (no split) or at least {4 * _MIN_CHUNK_SIZE} bytes, '
-                f'found {self.max_bag_size}')
-        _check_float('max_bag_duration', self.max_bag_duration, 0.0, 1e9)
-
-
-def _check_int(name: str, value: Any, low: int, high: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise ParameterError(f'{name} must be an integer, found {value!r}')
-    if not low <= int(value) <= high:
-        raise ParameterError(f'{name} must be in [{low}, {high}], found {value}')
-
-
-def _check_float(name: str, value: Any, low: float, high: float) -> None:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f'{name} must be a number, found {value!r}') from None
-    if isinstance(value, bool) or not math.isfinite(number) or not low <= number <= high:
-        raise ParameterError(f'{name} must be a finite number in [{low}, {high}], '
-                             f'found {value!r}')
+        set_ = object.__setattr__
+        set_(self, 'chunk_size', integer('chunk_size', self.chunk_size,
+                                         minimum=CHUNK_SIZE_RANGE[0],
+                                         maximum=CHUNK_SIZE_RANGE[1]))
+        set_(self, 'flush_period', finite_float('flush_period', self.flush_period,
+                                                minimum=FLUSH_PERIOD_RANGE[0],
+                                                maximum=FLUSH_PERIOD_RANGE[1]))
+        set_(self, 'max_bag_size', integer('max_bag_size', self.max_bag_size, minimum=0,
+                                           maximum=MAX_BAG_SIZE))
+        if 0 < self.max_bag_size < MIN_SPLIT_SIZE:
+            raise ParameterError(f'max_bag_size: expected 0 (no split) or at least '
+                                 f'{MIN_SPLIT_SIZE} bytes, got {self.max_bag_size}')
+        set_(self, 'max_bag_duration', finite_float('max_bag_duration', self.max_bag_duration,
+                                                    minimum=0.0, maximum=MAX_BAG_DURATION))
 
 
 # --- storage --------------------------------------------------------------------------------
@@ -239,7 +247,7 @@ class BagWriter(Writer):
         self._by_topic: dict[str, Connection] = {}
         self._type_hashes: dict[int, str] = {}
         self._max_size = self.options.max_bag_size
-        self._max_duration_ns = int(self.options.max_bag_duration * 1e9)
+        self._max_duration_ns = int(self.options.max_bag_duration * NS_PER_S)
         self._closed = False
 
     # -- life cycle

@@ -74,14 +74,14 @@ def register(subparsers: Any) -> None:
 def _record(args: argparse.Namespace) -> int:
     from twmr_sim.bag.reader import BagReader
     from twmr_sim.bag.writer import WriterOptions
+    from twmr_control.core.validation import positive
     from twmr_sim.errors import BagError
-    from twmr_control.core.errors import ParameterError
 
     options = WriterOptions(chunk_size=args.chunk_size, flush_period=args.flush_period,
                             max_bag_size=args.max_bag_size,
                             max_bag_duration=args.max_bag_duration)
-    if args.duration is not None and not args.duration > 0.0:
-        raise ParameterError(f'--duration must be positive, found {args.duration}')
+    if args.duration is not None:
+        positive('--duration', args.duration)
     if args.out is not None and args.out.exists():
         raise BagError(f'{args.out}: exists already (a recording never overwrites a bag)')
 
