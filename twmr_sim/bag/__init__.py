@@ -7,6 +7,7 @@ Modules:
     mcap_reader: one ``.mcap`` file read through its summary or recovered after a cut.
     message_types: type names normalised, their installed Python classes.
     writer: ``BagWriter`` and ``WriterOptions``: write a bag (metadata version 9, MCAP storage).
+    mcap_writer: one ``.mcap`` file being written, flushed by chunk size and age.
     metadata: load and write a bag directory's ``metadata.yaml``.
     qos: offered QoS as bags record it, the QoS a recorder requests.
     message_definitions: a type's ``ros2msg`` definition and ``RIHS01`` hash for the schemas.

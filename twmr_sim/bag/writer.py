@@ -7,14 +7,9 @@ A bag directory ``NAME/`` holds ``NAME_0.mcap``, ``NAME_1.mcap``, … and, once 
 """
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import dataclass
-from importlib.metadata import version as package_version
-from io import BytesIO
 import os
 from pathlib import Path
-import struct
-import time
 from typing import Any, Optional, Sequence
 
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, Qos
@@ -22,18 +17,11 @@ from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.errors import WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9
-from rosbags.rosbag2.storage_mcap import (
-    Channel,
-    McapWriter,
-    PendingChunk,
-    write_channel,
-    write_record,
-    write_string,
-)
 
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.validation import finite_float, integer
+from twmr_sim.bag.mcap_writer import MAX_TIME, McapFileWriter, NO_HASH
 from twmr_sim.bag.message_definitions import message_definition
 from twmr_sim.bag.metadata import WRITTEN_VERSION, write_metadata, yaml_text
 from twmr_sim.bag.qos import qos_yaml
@@ -49,7 +37,6 @@ __all__ = [
     'WriterOptions',
 ]
 
-_MAX_TIME = 2**63 - 1
 #: Smallest and largest ``WriterOptions.chunk_size`` [bytes]. Above 1 MiB rosbags' own writer
 #: closes a chunk whatever is asked, without flushing it.
 CHUNK_SIZE_RANGE = (1024, 2**20)
@@ -61,11 +48,6 @@ MAX_BAG_SIZE = 2**62
 MIN_SPLIT_SIZE = 4 * CHUNK_SIZE_RANGE[0]
 #: Largest ``WriterOptions.max_bag_duration`` [s].
 MAX_BAG_DURATION = 1e9
-# rosbags.rosbag2.Writer insists on a hash; this stands in where none is known and is
-# replaced by '' in everything written.
-_NO_HASH = 'RIHS01_' + '0' * 64
-_MESSAGE_HEADER = struct.Struct('<BQHIQQ')
-_OP_MESSAGE = 0x05
 
 
 @dataclass(frozen=True)
@@ -106,105 +88,13 @@ class WriterOptions:
                                                     minimum=0.0, maximum=MAX_BAG_DURATION))
 
 
-# --- storage --------------------------------------------------------------------------------
-
-
-class _McapFileWriter(McapWriter):
-    """rosbags' MCAP storage with a chosen file name, chunk size and flush period.
-
-    A message record is written to the open chunk with one ``write`` call, so an exception
-    raised between two statements (a KeyboardInterrupt) cannot leave half a record.
-    """
-
-    def __init__(self, path: Path, chunk_size: int, flush_period: float) -> None:
-        # Same start of file as McapWriter.__init__, which would name the file after the
-        # directory instead of rosbag2's NAME_<index>.mcap.
-        self.path = path
-        self.bio = path.open('xb')
-        self.bio.write(b'\x89MCAP\x30\r\n')
-        header = BytesIO()
-        write_string(header, 'ros2')
-        write_string(header, f'twmr (rosbags {package_version("rosbags")})')
-        write_record(self.bio, 0x01, header)
-        self.schemas = []
-        self.channels = []
-        self.chunks = []
-        self.chunk = PendingChunk(_MAX_TIME, 0, BytesIO(), defaultdict(list))
-        self.compression = ''
-        self.compressor = bytes
-        self.message_start_time = _MAX_TIME
-        self.message_end_time = 0
-        self.channel_stats = {}
-        self.chunk_size = chunk_size
-        self.flush_period = flush_period
-        self.pending_since = 0.0
-        self.bio.flush()
-
-    @property
-    def size(self) -> int:
-        """Bytes written to the file plus bytes of the open chunk."""
-        return self.bio.tell() + self.chunk.bio.tell()
-
-    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
-        """Add a channel with rosbag2's channel metadata (offered QoS and type hash)."""
-        metadata = BytesIO()
-        digest = '' if connection.digest == _NO_HASH else connection.digest
-        for key, value in (('offered_qos_profiles', offered_qos_profiles),
-                           ('topic_type_hash', digest)):
-            write_string(metadata, key)
-            write_string(metadata, value)
-        ext = connection.ext
-        assert isinstance(ext, ConnectionExtRosbag2)
-        self.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
-                                     ext.serialization_format, metadata.getvalue()))
-        self.channel_stats[connection.id] = 0
-        write_channel(self.chunk.bio, self.channels[-1], self.schemas)
-
-    def write(self, connection: Connection, timestamp: int, data: 'bytes | memoryview') -> None:
-        chunk = self.chunk
-        channel_id = connection.id
-        sequence = self.channel_stats[channel_id]
-        if not chunk.msgs:
-            self.pending_since = time.monotonic()
-        offset = chunk.bio.tell()
-        chunk.bio.write(_MESSAGE_HEADER.pack(
-            _OP_MESSAGE, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, timestamp,
-            timestamp) + bytes(data))
-        chunk.msgs[channel_id].append((timestamp, offset))
-        self.channel_stats[channel_id] = sequence + 1
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-        if timestamp < self.message_start_time:
-            self.message_start_time = timestamp
-        if timestamp > self.message_end_time:
-            self.message_end_time = timestamp
-        if chunk.bio.tell() >= self.chunk_size \
-                or time.monotonic() - self.pending_since >= self.flush_period:
-            self.flush()
-
-    def flush(self) -> None:
-        """Close the open chunk if it holds a message; hand the file's bytes to the OS."""
-        if self.chunk.msgs:
-            self.close_chunk()
-        self.bio.flush()
-
-    def flush_if_due(self) -> None:
-        if self.chunk.msgs and time.monotonic() - self.pending_since >= self.flush_period:
-            self.flush()
-
-
-# --- writer ---------------------------------------------------------------------------------
-
-
 class _FileStats:
     __slots__ = ('name', 'count', 'start', 'end')
 
     def __init__(self, name: str) -> None:
         self.name = name
         self.count = 0
-        self.start = _MAX_TIME
+        self.start = MAX_TIME
         self.end = 0
 
     def info(self) -> dict[str, Any]:
@@ -241,19 +131,22 @@ class BagWriter(Writer):
             raise BagError(f'{path}: exists already (a recording never overwrites a bag)')
         super().__init__(path, version=WRITTEN_VERSION, storage_plugin=StoragePlugin.MCAP)
         self.options = options or WriterOptions()
-        self.storage: Optional[_McapFileWriter] = None
+        self.storage: Optional[McapFileWriter] = None
         self._finished_files: list[_FileStats] = []
         self._file: Optional[_FileStats] = None
         self._by_topic: dict[str, Connection] = {}
         self._type_hashes: dict[int, str] = {}
         self._max_size = self.options.max_bag_size
         self._max_duration_ns = int(self.options.max_bag_duration * NS_PER_S)
-        self._closed = False
 
     # -- life cycle
 
     def open(self) -> None:
-        """Create the bag directory and its first file."""
+        """Create the bag directory and its first file.
+
+        Raises:
+            BagError: The directory exists already or cannot be created.
+        """
         try:
             self.path.mkdir(mode=0o755, parents=True)
         except FileExistsError:
@@ -264,11 +157,11 @@ class BagWriter(Writer):
                            ) from None
         self.storage = self._new_file()
 
-    def _new_file(self) -> _McapFileWriter:
+    def _new_file(self) -> McapFileWriter:
         index = len(self._finished_files)
         name = f'{self.path.name}_{index}.mcap'
         self._file = _FileStats(name)
-        return _McapFileWriter(self.path / name, self.options.chunk_size,
+        return McapFileWriter(self.path / name, self.options.chunk_size,
                                self.options.flush_period)
 
     @property
@@ -296,7 +189,6 @@ class BagWriter(Writer):
         storage.close(self.version, self._info_yaml(extra=self._file))
         self._finished_files.append(self._file)
         self._file = None
-        self._closed = True
         write_metadata(self.path, self._info())
 
     def abort(self) -> None:
@@ -314,7 +206,7 @@ class BagWriter(Writer):
 
     def add_topic(self, topic: str, type_name: str, *, offered_qos: Sequence[Qos] = (),
                   type_hash: str = '', serialization_format: str = 'cdr') -> Connection:
-        """Register a topic; returns the handle to pass to ``write``.
+        """Register a topic, once; a second call with the same type returns the same handle.
 
         Args:
             topic: Full topic name (``/odom``).
@@ -322,6 +214,9 @@ class BagWriter(Writer):
             offered_qos: The publishers' offered profiles, recorded in the metadata.
             type_hash: ``RIHS01_…`` from the publisher; ``''``: computed where possible.
             serialization_format: ``cdr``.
+
+        Returns:
+            The handle to pass to ``write``.
 
         Raises:
             BagError: The bag is not open, or the topic was added with another type.
@@ -338,7 +233,7 @@ class BagWriter(Writer):
         digest = type_hash or computed_hash
         try:
             connection = self.add_connection(
-                topic, type_name, msgdef=definition, rihs01=digest or _NO_HASH,
+                topic, type_name, msgdef=definition, rihs01=digest or NO_HASH,
                 serialization_format=serialization_format, offered_qos_profiles=offered_qos)
         except WriterError as exc:
             raise BagError(f'{self.path}: cannot add topic {topic}: {exc}') from None
@@ -354,6 +249,9 @@ class BagWriter(Writer):
             connection: Handle from ``add_topic``.
             timestamp: Receive time [ns].
             data: Serialized CDR message.
+
+        Raises:
+            BagError: The bag is not open.
         """
         storage = self.storage
         if storage is None:
@@ -375,7 +273,7 @@ class BagWriter(Writer):
             current.end = timestamp
 
     def flush(self) -> None:
-        """Write the open chunk now (see the loss bound in the module docstring)."""
+        """Close the open chunk and hand the file's bytes to the OS (no ``fsync``)."""
         if self.storage is not None:
             self.storage.flush()
 
@@ -385,7 +283,11 @@ class BagWriter(Writer):
             self.storage.flush_if_due()
 
     def split(self) -> None:
-        """Finish the current file and continue in ``NAME_<index+1>.mcap``."""
+        """Finish the current file and continue in ``NAME_<index+1>.mcap``.
+
+        Raises:
+            BagError: The bag is not open.
+        """
         old = self.storage
         if old is None:
             raise BagError(f'{self.path}: bag is not open for writing')
