@@ -3,7 +3,10 @@
 """The player: rosbag2's own bags and ours, timing, rate, clock, offset, remap, loop, split."""
 from __future__ import annotations
 
+import os
+from pathlib import Path
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -384,3 +387,16 @@ def test_recorded_clock_gives_way_to_generated_clock(tmp_path, collector_factory
     assert collector.spin_until(lambda: len(collector.received['/clock']) >= stats.clock_messages)
     clocks = [deserialize_message(d, Clock).clock for _, d in collector.received['/clock']]
     assert all(c.sec == 5 for c in clocks)  # none of the recorded (zero) clocks
+
+
+def test_player_process_bad_parameter_exits_1_in_one_line(fixtures_dir):
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(root)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    done = subprocess.run(
+        [sys.executable, '-m', 'twmr_sim.bag.player_node', '--ros-args',
+         '-p', f'bag:={fixtures_dir / "talker"}', '-p', 'rate:=0.0'],
+        cwd=root, env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines() == ['error: player.rate: expected a value > 0, got 0']

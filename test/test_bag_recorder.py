@@ -412,7 +412,7 @@ def test_recorder_process_sigkill_loses_at_most_the_open_chunk(ros_context, tmp_
 def test_recorder_process_reports_bad_output_in_one_line(tmp_path):
     process = start_recorder(tmp_path)  # exists already
     _, stderr = process.communicate(timeout=DEADLINE_S)
-    assert process.returncode == 2
+    assert process.returncode == 1  # every node executable's code for bad parameters
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and 'exists already' in lines[0] and str(tmp_path) in lines[0]
 

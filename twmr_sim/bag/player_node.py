@@ -2,63 +2,98 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``PlayerNode`` and ``play_bag``: publish a bag's messages with their original timing.
 
-The serialized bytes from the bag are published as they are (``Publisher.publish(bytes)``) on
-publishers created with the topic's installed message type and a QoS taken from the bag's
-offered profiles (``player.playback_qos``). A topic whose type is not installed is skipped
-with one warning. Timing runs on ``time.monotonic``: the player sleeps until each message is
-due (``player.schedule``); ``PlayStats.max_lateness_s`` says how late the latest one went out.
-
-Playing does not need an executor: ``play()`` runs in the calling thread, and the node is
-not spun meanwhile (so it serves no parameter services while playing).
+Playing does not need an executor: ``PlayerNode.play`` runs in the calling thread, and the
+node is not spun meanwhile (so it serves no parameter services while playing).
 
 As a process: ``player_node --ros-args -p bag:=DIR -p rate:=2.0 -p clock_hz:=100.0``; ROS
-remapping (``-r old:=new``) applies to the player's publishers as to any node's. SIGINT and
-SIGTERM stop playback; the exit code is then 0.
+remapping (``-r old:=new``) applies to the player's publishers as to any node's. Exit code 0
+after the end of the bag, SIGINT or SIGTERM; 1 with one line on stderr for bad parameters or a
+bag that cannot be played.
 """
 from __future__ import annotations
 
-from functools import partial
 from dataclasses import dataclass, field
 import gc
 from pathlib import Path
-import signal
 import sys
 import time
-from typing import Any, Optional, Protocol, Sequence
+from typing import Any, Mapping, Optional, Protocol, Sequence
 
-from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.context import Context
-from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy.exceptions import NameValidationException, ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
-from twmr_sim.bag import one_line
+from twmr_control.core.errors import ParameterError
+from twmr_control.core.schema import Param, Schema
+from twmr_control.core.time import NS_PER_S
+from twmr_control.ros.node import declare_schema, run_node, StopFlag
+from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.player import (
+    MAX_CLOCK_HZ,
+    MAX_COUNT,
+    MAX_RATE,
+    MAX_START_OFFSET,
+    MAX_WAIT_TIMEOUT,
     playback_origin,
     playback_qos,
     PlayOptions,
     schedule,
     Timeline,
 )
-from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
-from twmr_control.core.errors import ParameterError, TwmrError
-from twmr_control.core.time import NS_PER_S
-from twmr_control.ros.node import descriptor, StopFlag
 
-__all__ = ['PlayerNode', 'PlayStats', 'main', 'play_bag']
+__all__ = ['NODE_NAME', 'SCHEMA', 'PlayerNode', 'PlayStats', 'main', 'play', 'play_bag']
 
-_descriptor = partial(descriptor, read_only=True)  # every parameter here is read-only
-
+#: The node's default name.
+NODE_NAME = 'player'
 
 CLOCK_TOPIC = '/clock'
 _SLEEP_SLICE = 0.05  # [s] longest sleep between two looks at the stop flag
+
+_PLAY_DEFAULTS = PlayOptions()
+
+#: The player's parameters, all read-only.
+SCHEMA = Schema(NODE_NAME, [
+    Param('bag', 'string', '', 'Bag directory or .mcap file to play', read_only=True),
+    Param('rate', 'double', _PLAY_DEFAULTS.rate, 'Speed factor (2.0: twice as fast)',
+          low=0.0, low_open=True, high=MAX_RATE, read_only=True),
+    Param('loop', 'bool', _PLAY_DEFAULTS.loop,
+          'Play again after the last message until stopped', read_only=True),
+    Param('start_offset', 'double', _PLAY_DEFAULTS.start_offset,
+          'Skip this much of the bag from its start [s]', low=0.0, high=MAX_START_OFFSET,
+          read_only=True),
+    Param('topics', 'string_array', [], 'Topics to play; empty: all', read_only=True),
+    Param('remap', 'string_array', [], 'Topic remappings OLD:=NEW', read_only=True),
+    Param('clock_hz', 'double', _PLAY_DEFAULTS.clock_hz,
+          'Publish /clock at this rate [Hz] and at each message; 0: no /clock',
+          low=0.0, high=MAX_CLOCK_HZ, read_only=True),
+    Param('wait_for_subscribers', 'integer', _PLAY_DEFAULTS.wait_for_subscribers,
+          'Wait for this many subscribers per topic before playing', low=0, high=MAX_COUNT,
+          read_only=True),
+    Param('wait_timeout', 'double', _PLAY_DEFAULTS.wait_timeout,
+          'Longest wait for subscribers [s]', low=0.0, high=MAX_WAIT_TIMEOUT, read_only=True),
+    Param('default_depth', 'integer', _PLAY_DEFAULTS.default_depth,
+          'Publisher depth where the bag records none [messages]', low=1, high=MAX_COUNT,
+          read_only=True),
+])
+
+
+def _declare(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """Declare ``SCHEMA`` on ``node``; return the checked values."""
+    try:
+        return declare_schema(node, SCHEMA, defaults)
+    except ParameterUninitializedException:
+        # declare_schema declares an empty array by its type only, which rclpy then reads
+        # back as uninitialised; every parameter is declared by now, so read it as [].
+        values = {p.name: node.get_parameter_or(p.name).value for p in SCHEMA}
+        return SCHEMA.check({k: [] if v is None else v for k, v in values.items()},
+                            node.get_name())
 
 
 class StopSignal(Protocol):
@@ -97,7 +132,6 @@ class PlayStats:
         return sum(self.published.values())
 
 
-
 def _qos_profile(reliable: bool, transient_local: bool, depth: int) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=depth,
@@ -109,9 +143,7 @@ def _qos_profile(reliable: bool, transient_local: bool, depth: int) -> QoSProfil
 class PlayerNode(Node):
     """A node that publishes one bag.
 
-    Constructor arguments are the defaults of the node's read-only parameters (``bag``,
-    ``rate``, ``loop``, ``start_offset``, ``topics``, ``remap`` as ``old:=new`` strings,
-    ``clock_hz``, ``wait_for_subscribers``, ``wait_timeout``, ``default_depth``);
+    Constructor arguments are the defaults of the node's parameters (``SCHEMA``);
     ``--ros-args -p`` and ``parameter_overrides`` win over them.
 
     Args:
@@ -122,64 +154,37 @@ class PlayerNode(Node):
 
     Raises:
         BagError: The bag cannot be read, or a selected topic is not in it.
-        ParameterError: A parameter is out of range.
+        ParameterError: A parameter has the wrong type or is out of range, or a topic name
+            is not valid.
     """
 
     def __init__(self, bag: 'Optional[str | Path | BagReader]' = None,
-                 options: Optional[PlayOptions] = None, *, node_name: str = 'player',
+                 options: Optional[PlayOptions] = None, *, node_name: str = NODE_NAME,
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._bag_publishers: dict[str, Publisher] = {}
         self._clock_publisher: Optional[Publisher] = None
         try:
             self._configure(bag, options or PlayOptions())
-        except (ParameterException, NameValidationException) as exc:
-            name = self.get_name()
-            self.destroy_node()
-            raise ParameterError(f'{name}: {one_line(exc)}') from None
         except BaseException:
             self.destroy_node()
             raise
 
     def _configure(self, bag: 'Optional[str | Path | BagReader]', options: PlayOptions
                    ) -> None:
-        string, string_array = ParameterType.PARAMETER_STRING, \
-            ParameterType.PARAMETER_STRING_ARRAY
-        boolean, integer, double = ParameterType.PARAMETER_BOOL, \
-            ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE
         given_reader = bag if isinstance(bag, BagReader) else None
-        bag_value = self.declare_parameter(
-            'bag', str(given_reader.path if given_reader else (bag or '')),
-            _descriptor('Bag directory or .mcap file to play', string)).value
-        rate = self.declare_parameter('rate', options.rate, _descriptor(
-            'Speed factor (2.0: twice as fast)', double, float_range=(1e-6, 1000.0))).value
-        loop = self.declare_parameter('loop', options.loop, _descriptor(
-            'Play again after the last message until stopped', boolean)).value
-        offset = self.declare_parameter('start_offset', options.start_offset, _descriptor(
-            'Skip this much of the bag from its start [s]', double,
-            float_range=(0.0, 1e12))).value
-        topics = self.declare_parameter(
-            'topics', list(options.topics) or Parameter.Type.STRING_ARRAY,
-            _descriptor('Topics to play; empty: all', string_array)).value
-        remap = self.declare_parameter(
-            'remap', [f'{a}:={b}' for a, b in options.remap] or Parameter.Type.STRING_ARRAY,
-            _descriptor('Topic remappings OLD:=NEW', string_array)).value
-        clock_hz = self.declare_parameter('clock_hz', options.clock_hz, _descriptor(
-            'Publish /clock at this rate [Hz] and at each message; 0: no /clock', double,
-            float_range=(0.0, 10000.0))).value
-        wait_count = self.declare_parameter(
-            'wait_for_subscribers', options.wait_for_subscribers, _descriptor(
-                'Wait for this many subscribers per topic before playing', integer,
-                int_range=(0, 1_000_000))).value
-        wait_timeout = self.declare_parameter('wait_timeout', options.wait_timeout, _descriptor(
-            'Longest wait for subscribers [s]', double, float_range=(0.0, 3600.0))).value
-        depth = self.declare_parameter('default_depth', options.default_depth, _descriptor(
-            'Publisher depth where the bag records none', integer,
-            int_range=(1, 1_000_000))).value
-        self.options = PlayOptions(
-            rate=rate, loop=loop, start_offset=offset, topics=tuple(topics or ()),
-            remap=tuple(remap or ()), clock_hz=clock_hz, wait_for_subscribers=wait_count,
-            wait_timeout=wait_timeout, default_depth=depth)
+        values = _declare(self, {
+            'bag': str(given_reader.path if given_reader else (bag or '')),
+            'rate': options.rate, 'loop': options.loop, 'start_offset': options.start_offset,
+            'topics': list(options.topics), 'remap': [f'{a}:={b}' for a, b in options.remap],
+            'clock_hz': options.clock_hz, 'wait_for_subscribers': options.wait_for_subscribers,
+            'wait_timeout': options.wait_timeout, 'default_depth': options.default_depth})
+        bag_value = values.pop('bag')
+        try:
+            self.options = PlayOptions(**{**values, 'topics': tuple(values['topics']),
+                                          'remap': tuple(values['remap'])})
+        except ParameterError as exc:  # the rules the schema's ranges cannot say
+            raise ParameterError(f'{self.get_name()}.{exc}') from None
         if given_reader is not None and str(given_reader.path) == bag_value:
             self.reader = given_reader
         else:
@@ -219,9 +224,16 @@ class PlayerNode(Node):
                 self.get_logger().warning(
                     f'topic {name}: the recorded publishers offered different QoS; '
                     'playing it reliable and volatile')
-            self._bag_publishers[name] = self.create_publisher(
-                msg_class, remaps.get(name, name),
-                _qos_profile(choice.reliable, choice.transient_local, choice.depth))
+            target = remaps.get(name, name)
+            try:
+                self._bag_publishers[name] = self.create_publisher(
+                    msg_class, target,
+                    _qos_profile(choice.reliable, choice.transient_local, choice.depth))
+            except NameValidationException as exc:
+                reason = str(exc).splitlines()[0].partition(': ')[2].rstrip(':')
+                what = 'remap' if name in remaps else f'bag topic {name}'
+                raise ParameterError(f'{self.get_name()}: expected a valid topic name for '
+                                     f'{what}, got {target!r} ({reason})') from None
         if self.options.clock_hz > 0.0:
             self._clock_publisher = self.create_publisher(
                 Clock, CLOCK_TOPIC, _qos_profile(True, False, 100))
@@ -315,10 +327,9 @@ class PlayerNode(Node):
         return stats
 
 
-
 def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = None, *,
              context: Optional[Context] = None, stop: Optional[StopSignal] = None,
-             node_name: str = 'player', freeze_gc: bool = False,
+             node_name: str = NODE_NAME, freeze_gc: bool = False,
              **node_kwargs: Any) -> PlayStats:
     """Play a bag and return what was published.
 
@@ -365,38 +376,37 @@ def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = No
             rclpy.try_shutdown(context=context)
 
 
-def run_player(*, args: Optional[Sequence[str]] = None, **node_kwargs: Any) -> PlayStats:
-    """Play with parameters from ``args`` (``--ros-args``); SIGINT/SIGTERM stop playback."""
-    context = Context()
-    rclpy.init(args=list(args) if args is not None else None, context=context,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop = StopFlag()
-    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+def play(node: Node, stop: StopFlag) -> None:
+    """Wait for subscribers, then play ``node``'s bag until its end or ``stop``.
+
+    Garbage is collected and what exists frozen (``gc.freeze``) before playing, as
+    ``play_bag(freeze_gc=True)`` does.
+
+    Args:
+        node: The player.
+        stop: Checked at least every 50 ms while playing.
+    """
+    assert isinstance(node, PlayerNode)
+    node.wait_for_subscribers()
+    gc.collect()
+    gc.freeze()
     try:
-        node = PlayerNode(context=context, **node_kwargs)
-        try:
-            matched = node.wait_for_subscribers()
-            gc.collect()
-            gc.freeze()  # short collections while playing (see play_bag)
-            stats = node.play(stop)
-            stats.subscribers_matched = matched
-            return stats
-        finally:
-            node.destroy_node()
+        node.play(stop)
     finally:
-        rclpy.try_shutdown(context=context)
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
+        gc.unfreeze()
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:
-    """Console script ``player_node``: parameters via ``--ros-args -p NAME:=VALUE``."""
-    try:
-        run_player(args=args)
-    except TwmrError as exc:
-        print(f'player_node: error: {exc}', file=sys.stderr)
-        return 2
-    return 0
+    """Run the console script ``player_node`` (parameters: ``--ros-args -p NAME:=VALUE``).
+
+    Args:
+        args: Command line (``--ros-args`` …); ``None``: ``sys.argv``.
+
+    Returns:
+        The exit code: 0 after the end of the bag, SIGINT or SIGTERM; 1 for bad parameters
+        or a bag that cannot be played.
+    """
+    return run_node(PlayerNode, args, run=play)
 
 
 if __name__ == '__main__':

@@ -2,16 +2,6 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``RecorderNode``: records ROS topics, serialized, into a rosbag2 bag (``BagWriter``).
 
-Topics are subscribed once a publisher for them shows in the graph (checked at start and then
-every ``discovery_period`` seconds of wall time), with the type that publisher announces and a
-QoS that matches every publisher seen (``recorder.request_qos``): reliable with a keep-last
-depth of ``queue_depth`` unless a publisher is best-effort, transient-local when every
-publisher is (so a latched path is caught). The publishers' offered profiles and type hash go
-into the bag's metadata. Each message is stamped with the node's clock when taken (simulation
-time under ``use_sim_time``) and its bytes go straight to the writer; a callback also takes
-whatever else is already queued on its subscription (up to ``queue_depth``), which keeps the
-per-message cost of the single-threaded executor low.
-
 Used in-process (the simulation adds it to its executor)::
 
     recorder = RecorderNode(output=run_dir / 'bag', context=context)
@@ -20,30 +10,26 @@ Used in-process (the simulation adds it to its executor)::
     ...                                                     # run
     recorder.destroy_node()                                 # closes the bag
 
-As a process: ``recorder_node --ros-args -p output:=DIR -p topics:="[odom, path]"``; SIGINT or
-SIGTERM close the bag and exit with 0. The loss bound after SIGKILL is the writer's (see
-``twmr_sim.bag.writer``): what was taken more than ``flush_period`` before the kill, or
-before the last ``chunk_size`` bytes, is in the bag.
+As a process: ``recorder_node --ros-args -p output:=DIR -p topics:="[odom, path]"``; exit code
+0 after SIGINT or SIGTERM (the bag closed and complete), 1 with one line on stderr for bad
+parameters.
 """
 from __future__ import annotations
 
-from functools import partial
 import datetime
 from pathlib import Path
 import signal
 import sys
 import time
-from typing import Any, Callable, Iterable, Optional, Sequence
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
-from rcl_interfaces.msg import ParameterType
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import NameValidationException, ParameterException
+from rclpy.exceptions import NameValidationException, ParameterUninitializedException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.subscription import Subscription
@@ -51,17 +37,25 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.validate_topic_name import validate_topic_name
 
-from twmr_sim.bag import one_line
+from twmr_control.core.errors import ParameterError
+from twmr_control.core.schema import Param, Schema
+from twmr_control.ros.node import declare_schema, run_node, StopFlag
 from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.qos import qos_from_profile, request_qos
-from twmr_sim.bag.writer import BagWriter, WriterOptions
-from twmr_control.core.errors import ParameterError, TwmrError
-from twmr_control.ros.node import descriptor, StopFlag
+from twmr_sim.bag.writer import (
+    BagWriter,
+    CHUNK_SIZE_RANGE,
+    FLUSH_PERIOD_RANGE,
+    MAX_BAG_DURATION,
+    MAX_BAG_SIZE,
+    WriterOptions,
+)
 
-__all__ = ['DEFAULT_TOPICS', 'RecorderNode', 'main', 'run_recorder']
+__all__ = ['DEFAULT_TOPICS', 'NODE_NAME', 'SCHEMA', 'RecorderNode', 'main', 'record',
+           'run_recorder']
 
-_descriptor = partial(descriptor, read_only=True)  # every parameter here is read-only
-
+#: The node's default name.
+NODE_NAME = 'recorder'
 
 #: Topics recorded by default, resolved against the recorder's namespace.
 DEFAULT_TOPICS = (
@@ -78,21 +72,59 @@ DEFAULT_TOPICS = (
     '/rosout',
 )
 
+_WRITER_DEFAULTS = WriterOptions()
+
+#: The recorder's parameters, all read-only.
+SCHEMA = Schema(NODE_NAME, [
+    Param('output', 'string', '',
+          'Bag directory to create (must not exist); empty: rosbag2_<date>-<time>',
+          read_only=True),
+    Param('topics', 'string_array', [], 'Topics to record; empty: the default list',
+          read_only=True),
+    Param('all_topics', 'bool', False,
+          'Record every topic with a publisher, also those appearing later', read_only=True),
+    Param('max_bag_size', 'integer', _WRITER_DEFAULTS.max_bag_size,
+          'Split to a new .mcap file at this size [bytes]; 0: never',
+          low=0, high=MAX_BAG_SIZE, read_only=True),
+    Param('max_bag_duration', 'double', _WRITER_DEFAULTS.max_bag_duration,
+          'Split to a new .mcap file after this much message time [s]; 0: never',
+          low=0.0, high=MAX_BAG_DURATION, read_only=True),
+    Param('flush_period', 'double', _WRITER_DEFAULTS.flush_period,
+          'Longest time a received message stays unwritten [s]',
+          low=FLUSH_PERIOD_RANGE[0], high=FLUSH_PERIOD_RANGE[1], read_only=True),
+    Param('chunk_size', 'integer', _WRITER_DEFAULTS.chunk_size,
+          'Write a chunk when it reaches this size [bytes]',
+          low=CHUNK_SIZE_RANGE[0], high=CHUNK_SIZE_RANGE[1], read_only=True),
+    Param('queue_depth', 'integer', 1000, 'Subscription history depth [messages]',
+          low=1, high=1_000_000, read_only=True),
+    Param('discovery_period', 'double', 0.5, 'Graph re-scan period [s] (wall time)',
+          low=0.01, high=60.0, read_only=True),
+])
+
+
+def _declare(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """Declare ``SCHEMA`` on ``node``; return the checked values."""
+    try:
+        return declare_schema(node, SCHEMA, defaults)
+    except ParameterUninitializedException:
+        # declare_schema declares an empty array by its type only, which rclpy then reads
+        # back as uninitialised; every parameter is declared by now, so read it as [].
+        values = {p.name: node.get_parameter_or(p.name).value for p in SCHEMA}
+        return SCHEMA.check({k: [] if v is None else v for k, v in values.items()},
+                            node.get_name())
+
 
 def _type_hash(info: TopicEndpointInfo) -> str:
     text = str(getattr(info, 'topic_type_hash', ''))
     return text if text.startswith('RIHS') else ''
 
 
-
 class _Recorded:
-    """One recorded topic: its subscription and bag handle."""
+    """One recorded topic: its bag handle and subscription."""
 
-    __slots__ = ('name', 'type', 'subscription', 'connection')
+    __slots__ = ('connection', 'subscription')
 
-    def __init__(self, name: str, type_name: str, connection: Any) -> None:
-        self.name = name
-        self.type = type_name
+    def __init__(self, connection: Any) -> None:
         self.connection = connection
         self.subscription: Optional[Subscription] = None
 
@@ -100,47 +132,52 @@ class _Recorded:
 class RecorderNode(Node):
     """Record topics into a rosbag2 bag directory.
 
-    Constructor arguments are the defaults of the node's parameters; ``--ros-args -p`` and
-    ``parameter_overrides`` win over them. Parameters (all read-only): ``output`` (bag
-    directory, must not exist; ``''``: ``rosbag2_<date>-<time>`` in the working directory),
-    ``topics`` (string array; empty: ``DEFAULT_TOPICS``), ``all_topics`` (bool),
-    ``max_bag_size`` [bytes], ``max_bag_duration`` [s], ``flush_period`` [s], ``chunk_size``
-    [bytes], ``queue_depth`` [messages], ``discovery_period`` [s].
+    Constructor arguments are the defaults of the node's parameters (``SCHEMA``);
+    ``--ros-args -p`` and ``parameter_overrides`` win over them. An argument left ``None``
+    takes the schema's default.
 
     Args:
-        topics: Topics to record (relative names resolve in the node's namespace).
+        topics: Topics to record (relative names resolve in the node's namespace); empty:
+            ``DEFAULT_TOPICS``.
         all_topics: Record every topic with a publisher, including those that appear later
             (hidden topics excepted).
-        output: Bag directory to create.
+        output: Bag directory to create; ``None``: ``rosbag2_<date>-<time>`` in the working
+            directory.
         node_name: The node's name.
-        writer_options: Chunk size, flush period and split defaults.
+        writer_options: Chunk size, flush period and splitting.
         queue_depth: Subscription history depth [messages].
         discovery_period: Graph re-scan period [s] (wall time).
+        qos_event_warnings: Keep rclpy's default QoS-event handlers on the subscriptions.
         **node_kwargs: Passed to ``rclpy.node.Node`` (``context``, ``namespace``,
             ``parameter_overrides``, …).
 
     Raises:
-        ParameterError: A parameter is out of range.
+        ParameterError: A parameter has the wrong type or is out of range, or a topic name
+            is not valid.
         BagError: The output directory exists or cannot be created.
     """
 
     def __init__(self, topics: Optional[Sequence[str]] = None, all_topics: bool = False,
-                 output: 'Optional[str | Path]' = None, *, node_name: str = 'recorder',
-                 writer_options: Optional[WriterOptions] = None, queue_depth: int = 1000,
-                 discovery_period: float = 0.5, qos_event_warnings: bool = True,
-                 **node_kwargs: Any) -> None:
+                 output: 'Optional[str | Path]' = None, *, node_name: str = NODE_NAME,
+                 writer_options: Optional[WriterOptions] = None,
+                 queue_depth: Optional[int] = None, discovery_period: Optional[float] = None,
+                 qos_event_warnings: bool = True, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         # Without rclpy's default QoS-event handlers (see twmr_control.ros.node.TwmrNode): the
         # in-process simulation, whose endpoints are known to match, records faster.
         self._event_callbacks = None if qos_event_warnings else SubscriptionEventCallbacks(
             use_default_callbacks=False)
+        defaults: dict[str, Any] = {'topics': list(topics or ()), 'all_topics': all_topics,
+                                    'output': '' if output is None else str(output),
+                                    'queue_depth': queue_depth,
+                                    'discovery_period': discovery_period}
+        if writer_options is not None:
+            defaults.update(chunk_size=writer_options.chunk_size,
+                            flush_period=writer_options.flush_period,
+                            max_bag_size=writer_options.max_bag_size,
+                            max_bag_duration=writer_options.max_bag_duration)
         try:
-            self._configure(topics, all_topics, output, writer_options or WriterOptions(),
-                            queue_depth, discovery_period)
-        except (ParameterException, NameValidationException) as exc:
-            name = self.get_name()
-            self._abandon()
-            raise ParameterError(f'{name}: {one_line(exc)}') from None
+            self._configure({k: v for k, v in defaults.items() if v is not None})
         except BaseException:
             self._abandon()
             raise
@@ -152,70 +189,50 @@ class RecorderNode(Node):
             writer.close()
         super().destroy_node()
 
-    def _configure(self, topics: Optional[Sequence[str]], all_topics: bool,
-                   output: 'Optional[str | Path]', options: WriterOptions, queue_depth: int,
-                   discovery_period: float) -> None:
+    def _configure(self, defaults: Mapping[str, Any]) -> None:
         self._recorded: dict[str, _Recorded] = {}
         self._ignored: set[str] = set()
         self._own_timers: list[Any] = []
-        string, string_array = ParameterType.PARAMETER_STRING, \
-            ParameterType.PARAMETER_STRING_ARRAY
-        boolean, integer, double = ParameterType.PARAMETER_BOOL, \
-            ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE
-        output_value = self.declare_parameter('output', str(output or ''), _descriptor(
-            'Bag directory to create (must not exist); empty: rosbag2_<date>-<time>', string)
-        ).value
-        topic_values = self.declare_parameter(
-            'topics', list(topics) if topics else Parameter.Type.STRING_ARRAY, _descriptor(
-                'Topics to record; empty: the default list', string_array)).value
-        all_value = self.declare_parameter('all_topics', bool(all_topics), _descriptor(
-            'Record every topic with a publisher, also those appearing later', boolean)).value
-        size = self.declare_parameter('max_bag_size', int(options.max_bag_size), _descriptor(
-            'Split to a new .mcap file at this size [bytes]; 0: never', integer,
-            int_range=(0, 2**62))).value
-        duration = self.declare_parameter(
-            'max_bag_duration', float(options.max_bag_duration), _descriptor(
-                'Split to a new .mcap file after this much message time [s]; 0: never',
-                double, float_range=(0.0, 1e9))).value
-        flush = self.declare_parameter('flush_period', float(options.flush_period), _descriptor(
-            'Longest time a received message stays unwritten [s]', double,
-            float_range=(0.001, 3600.0))).value
-        chunk = self.declare_parameter('chunk_size', int(options.chunk_size), _descriptor(
-            'Write a chunk when it reaches this size [bytes]', integer,
-            int_range=(1024, 2**20))).value
-        depth = self.declare_parameter('queue_depth', int(queue_depth), _descriptor(
-            'Subscription history depth [messages]', integer, int_range=(1, 1_000_000))).value
-        period = self.declare_parameter('discovery_period', float(discovery_period),
-                                        _descriptor('Graph re-scan period [s]', double,
-                                                    float_range=(0.01, 60.0))).value
-        self.writer_options = WriterOptions(chunk_size=chunk, flush_period=flush,
-                                            max_bag_size=size, max_bag_duration=duration)
-        self.all_topics = bool(all_value)
-        self.queue_depth = int(depth)
-        requested = [t for t in (topic_values or []) if t] or list(DEFAULT_TOPICS)
-        for name in requested:
-            validate_topic_name(name)
+        values = _declare(self, defaults)
+        try:
+            self.writer_options = WriterOptions(
+                chunk_size=values['chunk_size'], flush_period=values['flush_period'],
+                max_bag_size=values['max_bag_size'],
+                max_bag_duration=values['max_bag_duration'])
+        except ParameterError as exc:  # the rule the schema's range cannot say
+            raise ParameterError(f'{self.get_name()}.{exc}') from None
+        self.all_topics: bool = values['all_topics']
+        self.queue_depth: int = values['queue_depth']
         #: Full names of the topics to record (empty when recording all topics).
-        self.wanted_topics: tuple[str, ...] = () if self.all_topics else tuple(
-            dict.fromkeys(self.resolve_topic_name(t) for t in requested))
-        self.bag_path = Path(output_value) if output_value else Path.cwd() / (
+        self.wanted_topics = self._wanted(
+            [t for t in values['topics'] if t] or list(DEFAULT_TOPICS))
+        self.bag_path = Path(values['output']) if values['output'] else Path.cwd() / (
             'rosbag2_' + datetime.datetime.now().strftime('%Y_%m_%d-%H_%M_%S'))
         self._writer = BagWriter(self.bag_path, self.writer_options)
         self._writer.open()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._own_timers = [
-            self.create_timer(float(period), self.scan, clock=steady),
+            self.create_timer(values['discovery_period'], self.scan, clock=steady),
             self.create_timer(self.writer_options.flush_period / 4.0,
                               self._writer.flush_if_due, clock=steady),
         ]
         self.scan()
 
-    # -- discovery
+    def _wanted(self, requested: Sequence[str]) -> tuple[str, ...]:
+        """Check the names in the ``topics`` parameter; return them in full, unless all."""
+        wanted = []
+        for topic in requested:
+            try:
+                validate_topic_name(topic)
+                if not self.all_topics:
+                    wanted.append(self.resolve_topic_name(topic))
+            except NameValidationException as exc:
+                reason = str(exc).splitlines()[0].partition(': ')[2].rstrip(':')
+                raise ParameterError(f'{self.get_name()}.topics: expected valid topic names, '
+                                     f'got {topic!r} ({reason})') from None
+        return tuple(dict.fromkeys(wanted))
 
-    @property
-    def writer(self) -> BagWriter:
-        """The bag writer (closed once the node is closed)."""
-        return self._writer
+    # -- discovery
 
     @property
     def recorded_topics(self) -> tuple[str, ...]:
@@ -274,7 +291,7 @@ class RecorderNode(Node):
             else DurabilityPolicy.VOLATILE)
         connection = self._writer.add_topic(
             name, type_name, offered_qos=offered, type_hash=_type_hash(publishers[0]))
-        record = _Recorded(name, type_name, connection)
+        record = _Recorded(connection)
         record.subscription = self.create_subscription(
             msg_class, name, self._make_callback(record, msg_class), qos, raw=True,
             event_callbacks=self._event_callbacks)
@@ -362,11 +379,29 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
+def record(node: Node, stop: StopFlag, duration: Optional[float] = None) -> None:
+    """Spin ``node`` until ``stop`` is set, its context shuts down, or ``duration`` passed.
+
+    Args:
+        node: The recorder.
+        stop: Checked at least every 0.1 s.
+        duration: Longest time to record [s] (wall time); ``None``: no limit.
+    """
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    deadline = None if duration is None else time.monotonic() + float(duration)
+    try:
+        while not stop.is_set() and node.context.ok() and (
+                deadline is None or time.monotonic() < deadline):
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
+
 
 def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[float] = None,
                  on_start: Optional[Callable[[RecorderNode], None]] = None,
-                 **node_kwargs: Any) -> int:
-    """Run a ``RecorderNode`` in its own context until SIGINT/SIGTERM or ``duration`` [s].
+                 **node_kwargs: Any) -> None:
+    """Record in a context of its own until SIGINT, SIGTERM or ``duration`` (``twmr record``).
 
     The signal handlers only set a flag, so the bag is closed outside any write.
 
@@ -375,9 +410,6 @@ def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[flo
         duration: Stop after this wall time [s]; ``None``: until a signal.
         on_start: Called with the node once it exists (to learn ``bag_path``).
         **node_kwargs: ``RecorderNode`` arguments.
-
-    Returns:
-        0.
 
     Raises:
         TwmrError: Bad parameters or output directory.
@@ -388,39 +420,33 @@ def run_recorder(*, args: Optional[Sequence[str]] = None, duration: Optional[flo
     stop = StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node: Optional[RecorderNode] = None
-    executor: Optional[SingleThreadedExecutor] = None
     try:
         node = RecorderNode(context=context, **node_kwargs)
         if on_start is not None:
             on_start(node)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        deadline = None if duration is None else time.monotonic() + float(duration)
-        while not stop.requested and context.ok() and (
-                deadline is None or time.monotonic() < deadline):
-            executor.spin_once(timeout_sec=0.1)
+        record(node, stop, duration)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         try:
-            if executor is not None:
-                executor.shutdown()
             if node is not None:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown(context=context)
             for signum, handler in previous.items():
                 signal.signal(signum, handler)
-    return 0
 
 
 def main(args: Optional[Sequence[str]] = None) -> int:
-    """Console script ``recorder_node``: parameters via ``--ros-args -p NAME:=VALUE``."""
-    try:
-        return run_recorder(args=args)
-    except TwmrError as exc:
-        print(f'recorder_node: error: {exc}', file=sys.stderr)
-        return 2
+    """Run the console script ``recorder_node`` (parameters: ``--ros-args -p NAME:=VALUE``).
+
+    Args:
+        args: Command line (``--ros-args`` …); ``None``: ``sys.argv``.
+
+    Returns:
+        The exit code: 0 after a normal end, SIGINT or SIGTERM; 1 for bad parameters.
+    """
+    return run_node(RecorderNode, args, run=record)
 
 
 if __name__ == '__main__':
