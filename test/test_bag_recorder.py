@@ -40,7 +40,8 @@ from twmr_sim.bag.reader import BagReader
 from twmr_sim.bag.metadata import load_metadata
 from twmr_sim.bag.qos import qos_yaml, request_qos
 from twmr_sim.bag.writer import BagWriter, WriterOptions
-from twmr_sim.bag.recorder_node import DEFAULT_TOPICS, RecorderNode
+from twmr_sim.bag.recorder import DEFAULT_TOPICS
+from twmr_sim.bag.recorder_node import RecorderNode
 from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError
 

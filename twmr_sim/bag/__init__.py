@@ -11,7 +11,8 @@ Modules:
     metadata: a bag directory's ``metadata.yaml``, loaded or written whole.
     qos: offered QoS as bags record it, the QoS a recorder requests.
     message_definitions: a type's ``ros2msg`` definition and ``RIHS01`` hash (schemas).
-    player: playback options, timing schedule and QoS choice.
+    recorder: the recorder node's parameters (``SCHEMA``) and default topics.
+    player: playback options, timing schedule, QoS choice and the player node's ``SCHEMA``.
     recorder_node: ``RecorderNode``, the rclpy node that records topics into a ``BagWriter``.
     player_node: ``PlayerNode`` and ``play_bag``, which publish a bag with its original timing.
 

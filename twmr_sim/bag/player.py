@@ -1,6 +1,6 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Playback options, timing schedule and QoS choice of the bag player (no rclpy).
+"""Playback options, timing, QoS choice and parameters of the bag player (no rclpy).
 
 Timing: playback starts at an *origin* in bag time, the log time of the first selected
 message or, with a start offset, the bag's start plus that offset. A message logged at bag
@@ -17,11 +17,14 @@ from typing import Iterable, Iterator, Mapping, NamedTuple, Optional, Sequence
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from twmr_control.core.errors import ParameterError
+from twmr_control.core.schema import Param, Schema
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.validation import finite_float, integer
 from twmr_sim.bag.reader import BagMessage
 
 __all__ = [
+    'NODE_NAME',
+    'SCHEMA',
     'PlaybackQos',
     'PlayOptions',
     'Scheduled',
@@ -218,3 +221,34 @@ def schedule(messages: Iterable[BagMessage], timeline: Timeline, clock_hz: float
                 yield Scheduled(tick_due, timeline.bag_time(tick_due), None)
                 tick += 1
         yield Scheduled(due, message.log_time_ns, message)
+
+
+#: The player node's default name.
+NODE_NAME = 'player'
+
+_PLAY_DEFAULTS = PlayOptions()
+
+#: The player's parameters, all read-only.
+SCHEMA = Schema(NODE_NAME, [
+    Param('bag', 'string', '', 'Bag directory or .mcap file to play', read_only=True),
+    Param('rate', 'double', _PLAY_DEFAULTS.rate, 'Speed factor (2.0: twice as fast)',
+          low=0.0, low_open=True, high=MAX_RATE, read_only=True),
+    Param('loop', 'bool', _PLAY_DEFAULTS.loop,
+          'Play again after the last message until stopped', read_only=True),
+    Param('start_offset', 'double', _PLAY_DEFAULTS.start_offset,
+          'Skip this much of the bag from its start [s]', low=0.0, high=MAX_START_OFFSET,
+          read_only=True),
+    Param('topics', 'string_array', [], 'Topics to play; empty: all', read_only=True),
+    Param('remap', 'string_array', [], 'Topic remappings OLD:=NEW', read_only=True),
+    Param('clock_hz', 'double', _PLAY_DEFAULTS.clock_hz,
+          'Publish /clock at this rate [Hz] and at each message; 0: no /clock',
+          low=0.0, high=MAX_CLOCK_HZ, read_only=True),
+    Param('wait_for_subscribers', 'integer', _PLAY_DEFAULTS.wait_for_subscribers,
+          'Wait for this many subscribers per topic before playing', low=0, high=MAX_COUNT,
+          read_only=True),
+    Param('wait_timeout', 'double', _PLAY_DEFAULTS.wait_timeout,
+          'Longest wait for subscribers [s]', low=0.0, high=MAX_WAIT_TIMEOUT, read_only=True),
+    Param('default_depth', 'integer', _PLAY_DEFAULTS.default_depth,
+          'Publisher depth where the bag records none [messages]', low=1, high=MAX_COUNT,
+          read_only=True),
+])

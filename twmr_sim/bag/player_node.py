@@ -29,60 +29,26 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.schema import Param, Schema
 from twmr_control.core.time import NS_PER_S
 from twmr_control.ros.node import declare_schema, run_node, StopFlag
 from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.player import (
-    MAX_CLOCK_HZ,
-    MAX_COUNT,
-    MAX_RATE,
-    MAX_START_OFFSET,
-    MAX_WAIT_TIMEOUT,
+    NODE_NAME,
     playback_origin,
     playback_qos,
     PlayOptions,
     schedule,
+    SCHEMA,
     Timeline,
 )
 from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
 
-__all__ = ['NODE_NAME', 'SCHEMA', 'PlayerNode', 'PlayStats', 'main', 'play', 'play_bag']
+__all__ = ['PlayerNode', 'PlayStats', 'main', 'play', 'play_bag']
 
-#: The node's default name.
-NODE_NAME = 'player'
 
 CLOCK_TOPIC = '/clock'
 _SLEEP_SLICE = 0.05  # [s] longest sleep between two looks at the stop flag
-
-_PLAY_DEFAULTS = PlayOptions()
-
-#: The player's parameters, all read-only.
-SCHEMA = Schema(NODE_NAME, [
-    Param('bag', 'string', '', 'Bag directory or .mcap file to play', read_only=True),
-    Param('rate', 'double', _PLAY_DEFAULTS.rate, 'Speed factor (2.0: twice as fast)',
-          low=0.0, low_open=True, high=MAX_RATE, read_only=True),
-    Param('loop', 'bool', _PLAY_DEFAULTS.loop,
-          'Play again after the last message until stopped', read_only=True),
-    Param('start_offset', 'double', _PLAY_DEFAULTS.start_offset,
-          'Skip this much of the bag from its start [s]', low=0.0, high=MAX_START_OFFSET,
-          read_only=True),
-    Param('topics', 'string_array', [], 'Topics to play; empty: all', read_only=True),
-    Param('remap', 'string_array', [], 'Topic remappings OLD:=NEW', read_only=True),
-    Param('clock_hz', 'double', _PLAY_DEFAULTS.clock_hz,
-          'Publish /clock at this rate [Hz] and at each message; 0: no /clock',
-          low=0.0, high=MAX_CLOCK_HZ, read_only=True),
-    Param('wait_for_subscribers', 'integer', _PLAY_DEFAULTS.wait_for_subscribers,
-          'Wait for this many subscribers per topic before playing', low=0, high=MAX_COUNT,
-          read_only=True),
-    Param('wait_timeout', 'double', _PLAY_DEFAULTS.wait_timeout,
-          'Longest wait for subscribers [s]', low=0.0, high=MAX_WAIT_TIMEOUT, read_only=True),
-    Param('default_depth', 'integer', _PLAY_DEFAULTS.default_depth,
-          'Publisher depth where the bag records none [messages]', low=1, high=MAX_COUNT,
-          read_only=True),
-])
-
 
 def _declare(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
     """Declare ``SCHEMA`` on ``node``; return the checked values."""

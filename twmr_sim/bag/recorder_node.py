@@ -38,69 +38,13 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rclpy.validate_topic_name import validate_topic_name
 
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.schema import Param, Schema
 from twmr_control.ros.node import declare_schema, run_node, StopFlag
 from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.qos import qos_from_profile, request_qos
-from twmr_sim.bag.writer import (
-    BagWriter,
-    CHUNK_SIZE_RANGE,
-    FLUSH_PERIOD_RANGE,
-    MAX_BAG_DURATION,
-    MAX_BAG_SIZE,
-    WriterOptions,
-)
+from twmr_sim.bag.recorder import DEFAULT_TOPICS, NODE_NAME, SCHEMA
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 
-__all__ = ['DEFAULT_TOPICS', 'NODE_NAME', 'SCHEMA', 'RecorderNode', 'main', 'record',
-           'run_recorder']
-
-#: The node's default name.
-NODE_NAME = 'recorder'
-
-#: Topics recorded by default, resolved against the recorder's namespace.
-DEFAULT_TOPICS = (
-    'odom',
-    'ground_truth',
-    'joint_states',
-    'reference',
-    'path',
-    'wheel_torques',
-    'controller_node/state',
-    'controller_node/active',
-    '/clock',
-    '/parameter_events',
-    '/rosout',
-)
-
-_WRITER_DEFAULTS = WriterOptions()
-
-#: The recorder's parameters, all read-only.
-SCHEMA = Schema(NODE_NAME, [
-    Param('output', 'string', '',
-          'Bag directory to create (must not exist); empty: rosbag2_<date>-<time>',
-          read_only=True),
-    Param('topics', 'string_array', [], 'Topics to record; empty: the default list',
-          read_only=True),
-    Param('all_topics', 'bool', False,
-          'Record every topic with a publisher, also those appearing later', read_only=True),
-    Param('max_bag_size', 'integer', _WRITER_DEFAULTS.max_bag_size,
-          'Split to a new .mcap file at this size [bytes]; 0: never',
-          low=0, high=MAX_BAG_SIZE, read_only=True),
-    Param('max_bag_duration', 'double', _WRITER_DEFAULTS.max_bag_duration,
-          'Split to a new .mcap file after this much message time [s]; 0: never',
-          low=0.0, high=MAX_BAG_DURATION, read_only=True),
-    Param('flush_period', 'double', _WRITER_DEFAULTS.flush_period,
-          'Longest time a received message stays unwritten [s]',
-          low=FLUSH_PERIOD_RANGE[0], high=FLUSH_PERIOD_RANGE[1], read_only=True),
-    Param('chunk_size', 'integer', _WRITER_DEFAULTS.chunk_size,
-          'Write a chunk when it reaches this size [bytes]',
-          low=CHUNK_SIZE_RANGE[0], high=CHUNK_SIZE_RANGE[1], read_only=True),
-    Param('queue_depth', 'integer', 1000, 'Subscription history depth [messages]',
-          low=1, high=1_000_000, read_only=True),
-    Param('discovery_period', 'double', 0.5, 'Graph re-scan period [s] (wall time)',
-          low=0.01, high=60.0, read_only=True),
-])
-
+__all__ = ['RecorderNode', 'main', 'record', 'run_recorder']
 
 def _declare(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
     """Declare ``SCHEMA`` on ``node``; return the checked values."""
