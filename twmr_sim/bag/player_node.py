@@ -109,6 +109,10 @@ def _qos_profile(reliable: bool, transient_local: bool, depth: int) -> QoSProfil
 class PlayerNode(Node):
     """A node that publishes one bag.
 
+    Each played topic gets a publisher of its installed message type with the QoS that
+    ``player.playback_qos`` chooses from the recorded offers; the bag's serialized bytes are
+    published as they are. A topic whose type is not installed is skipped with one warning.
+
     Constructor arguments are the defaults of the node's parameters (``SCHEMA``);
     ``--ros-args -p`` and ``parameter_overrides`` win over them.
 
@@ -232,8 +236,13 @@ class PlayerNode(Node):
     def play(self, stop: Optional[StopSignal] = None) -> PlayStats:
         """Publish the bag (once, or until ``stop`` with ``loop``); blocks.
 
+        Each message is published when due by ``player.schedule`` on ``time.monotonic``.
+
         Args:
             stop: Checked at least every 50 ms; when set, playback ends.
+
+        Returns:
+            What was published, and how late the latest publication was.
         """
         stats = PlayStats(published=dict.fromkeys(self._bag_publishers, 0),
                           skipped=dict(self.skipped))
@@ -310,6 +319,9 @@ def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = No
             until the end, so that a collection of a large heap cannot hold back a message
             by tens of ms. Process-wide: for command-line use and tests.
         **node_kwargs: Passed to ``PlayerNode``.
+
+    Returns:
+        What was published.
 
     Raises:
         BagError: The bag cannot be read, or lacks a selected topic.

@@ -192,7 +192,14 @@ class RecorderNode(Node):
         return self._writer.topic_counts()
 
     def scan(self) -> list[str]:
-        """Look at the graph now and subscribe to new topics; returns their names."""
+        """Look at the graph now and subscribe to the wanted topics that have appeared.
+
+        A topic is subscribed with the type its first publisher announces and the QoS that
+        matches every publisher seen (``qos.request_qos``).
+
+        Returns:
+            The names of the topics subscribed now.
+        """
         if not self._writer.is_open:
             return []
         if self.all_topics:
@@ -270,6 +277,9 @@ class RecorderNode(Node):
         Args:
             topics: Names to check (default: the wanted topics, or what is recorded when
                 recording all topics).
+
+        Returns:
+            ``True`` if every topic is subscribed and matched.
         """
         names = self._names(topics)
         for name in names:
@@ -288,10 +298,18 @@ class RecorderNode(Node):
 
     def wait_until_ready(self, executor: Executor, timeout_sec: float = 10.0,
                          topics: Optional[Iterable[str]] = None) -> bool:
-        """Spin ``executor`` until ``is_ready(topics)`` or the timeout [s]; returns it.
+        """Spin ``executor`` until ``is_ready(topics)`` or the timeout.
 
         For zero loss from the very first message, a publisher should also see the match
         (``publisher.get_subscription_count()``) before it publishes.
+
+        Args:
+            executor: An executor that spins this node.
+            timeout_sec: Longest wait [s] (wall time).
+            topics: As for ``is_ready``.
+
+        Returns:
+            ``is_ready(topics)`` at the end.
         """
         names = self._names(topics)
         deadline = time.monotonic() + float(timeout_sec)
