@@ -14,10 +14,10 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 import yaml
 
-from twmr_sim.cli import main as cli
 from twmr_sim.bag.qos import parse_offered_qos
 from twmr_sim.bag.reader import BagReader
 from twmr_sim.bag.writer import BagWriter, WriterOptions
+from twmr_sim.cli import main as cli
 from twmr_sim.errors import BagError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]

@@ -27,7 +27,8 @@ from rosbags.interfaces import (
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from twmr_sim.cli import bag as bag_cli
+from twmr_control.core.errors import ParameterError
+from twmr_sim.bag.message_types import message_type
 from twmr_sim.bag.player import (
     DEFAULT_CLOCK_HZ,
     parse_remaps,
@@ -38,12 +39,11 @@ from twmr_sim.bag.player import (
     Timeline,
 )
 from twmr_sim.bag.player_node import play_bag, PlayerNode
-from twmr_sim.bag.message_types import message_type
 from twmr_sim.bag.reader import BagMessage, BagReader
-from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.bag.recorder_node import RecorderNode
+from twmr_sim.bag.writer import BagWriter, WriterOptions
+from twmr_sim.cli import bag as bag_cli
 from twmr_sim.errors import BagError
-from twmr_control.core.errors import ParameterError
 
 DEADLINE_S = 20.0
 MEDIAN_TOLERANCE_S = 0.005

@@ -35,15 +35,15 @@ from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
+from twmr_control.core.errors import ParameterError
 from twmr_sim.bag.message_types import deserialize
-from twmr_sim.bag.reader import BagReader
 from twmr_sim.bag.metadata import load_metadata
 from twmr_sim.bag.qos import qos_yaml, request_qos
-from twmr_sim.bag.writer import BagWriter, WriterOptions
+from twmr_sim.bag.reader import BagReader
 from twmr_sim.bag.recorder import DEFAULT_TOPICS
 from twmr_sim.bag.recorder_node import RecorderNode
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.errors import BagError
-from twmr_control.core.errors import ParameterError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 DEADLINE_S = 20.0

@@ -97,6 +97,7 @@ class McapFileReader:
 
     @property
     def message_count(self) -> int:
+        """Readable messages in the file."""
         return sum(self.counts.values())
 
     def _load(self) -> None:

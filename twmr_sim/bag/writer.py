@@ -23,7 +23,7 @@ from twmr_control.core.time import NS_PER_S
 from twmr_control.core.validation import finite_float, integer
 from twmr_sim.bag.mcap_writer import MAX_TIME, McapFileWriter, NO_HASH
 from twmr_sim.bag.message_definitions import message_definition
-from twmr_sim.bag.metadata import WRITTEN_VERSION, write_metadata, yaml_text
+from twmr_sim.bag.metadata import write_metadata, WRITTEN_VERSION, yaml_text
 from twmr_sim.bag.qos import qos_yaml
 from twmr_sim.errors import BagError
 

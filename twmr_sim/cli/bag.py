@@ -72,9 +72,9 @@ def register(subparsers: Any) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from twmr_control.core.validation import positive
     from twmr_sim.bag.reader import BagReader
     from twmr_sim.bag.writer import WriterOptions
-    from twmr_control.core.validation import positive
     from twmr_sim.errors import BagError
 
     options = WriterOptions(chunk_size=args.chunk_size, flush_period=args.flush_period,
@@ -120,8 +120,8 @@ def _play(args: argparse.Namespace) -> int:
     if options.topics:
         reader.require_topics(options.topics)
 
-    from twmr_sim.bag.player_node import play_bag
     from twmr_control.ros.node import StopFlag
+    from twmr_sim.bag.player_node import play_bag
 
     stop = StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
