@@ -14,9 +14,10 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 import yaml
 
+from twmr_sim.bag.qos import parse_offered_qos
+from twmr_sim.bag.reader import BagReader
+from twmr_sim.bag.writer import BagWriter, WriterOptions
 from twmr_sim.cli import main as cli
-from twmr_sim.bag.reader import BagReader, parse_offered_qos
-from twmr_sim.bag.recorder import BagWriter, WriterOptions
 from twmr_sim.errors import BagError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -146,7 +147,7 @@ def test_cli_play_nonexistent_as_a_process():
 
 
 @pytest.mark.parametrize('argv, what', [
-    (['--rate', '-1'], 'rate must be in'),
+    (['--rate', '-1'], 'rate: expected a value > 0, got -1'),
     (['--remap', 'chatter'], 'OLD:=NEW'),
     (['--topics', '/nope'], 'topic(s) not in the bag: /nope'),
 ])

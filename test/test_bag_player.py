@@ -3,7 +3,10 @@
 """The player: rosbag2's own bags and ours, timing, rate, clock, offset, remap, loop, split."""
 from __future__ import annotations
 
+import os
+from pathlib import Path
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -24,7 +27,8 @@ from rosbags.interfaces import (
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from twmr_sim.cli import bag as bag_cli
+from twmr_control.core.errors import ParameterError
+from twmr_sim.bag.message_types import message_type
 from twmr_sim.bag.player import (
     DEFAULT_CLOCK_HZ,
     parse_remaps,
@@ -35,11 +39,11 @@ from twmr_sim.bag.player import (
     Timeline,
 )
 from twmr_sim.bag.player_node import play_bag, PlayerNode
-from twmr_sim.bag.reader import BagMessage, BagReader, message_type
-from twmr_sim.bag.recorder import BagWriter, WriterOptions
+from twmr_sim.bag.reader import BagMessage, BagReader
 from twmr_sim.bag.recorder_node import RecorderNode
+from twmr_sim.bag.writer import BagWriter, WriterOptions
+from twmr_sim.cli import bag as bag_cli
 from twmr_sim.errors import BagError
-from twmr_control.core.errors import ParameterError
 
 DEADLINE_S = 20.0
 MEDIAN_TOLERANCE_S = 0.005
@@ -383,3 +387,16 @@ def test_recorded_clock_gives_way_to_generated_clock(tmp_path, collector_factory
     assert collector.spin_until(lambda: len(collector.received['/clock']) >= stats.clock_messages)
     clocks = [deserialize_message(d, Clock).clock for _, d in collector.received['/clock']]
     assert all(c.sec == 5 for c in clocks)  # none of the recorded (zero) clocks
+
+
+def test_player_process_bad_parameter_exits_1_in_one_line(fixtures_dir):
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(root)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    done = subprocess.run(
+        [sys.executable, '-m', 'twmr_sim.bag.player_node', '--ros-args',
+         '-p', f'bag:={fixtures_dir / "talker"}', '-p', 'rate:=0.0'],
+        cwd=root, env=env, capture_output=True, text=True, timeout=DEADLINE_S)
+    assert done.returncode == 1
+    assert done.stderr.strip().splitlines() == ['error: player.rate: expected a value > 0, got 0']

@@ -35,17 +35,15 @@ from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
-from twmr_sim.bag.reader import BagReader, deserialize
-from twmr_sim.bag.recorder import (
-    BagWriter,
-    load_metadata,
-    qos_yaml,
-    request_qos,
-    WriterOptions,
-)
-from twmr_sim.bag.recorder_node import DEFAULT_TOPICS, RecorderNode
-from twmr_sim.errors import BagError
 from twmr_control.core.errors import ParameterError
+from twmr_sim.bag.message_types import deserialize
+from twmr_sim.bag.metadata import load_metadata
+from twmr_sim.bag.qos import qos_yaml, request_qos
+from twmr_sim.bag.reader import BagReader
+from twmr_sim.bag.recorder import DEFAULT_TOPICS
+from twmr_sim.bag.recorder_node import RecorderNode
+from twmr_sim.bag.writer import BagWriter, WriterOptions
+from twmr_sim.errors import BagError
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 DEADLINE_S = 20.0
@@ -415,7 +413,7 @@ def test_recorder_process_sigkill_loses_at_most_the_open_chunk(ros_context, tmp_
 def test_recorder_process_reports_bad_output_in_one_line(tmp_path):
     process = start_recorder(tmp_path)  # exists already
     _, stderr = process.communicate(timeout=DEADLINE_S)
-    assert process.returncode == 2
+    assert process.returncode == 1  # every node executable's code for bad parameters
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and 'exists already' in lines[0] and str(tmp_path) in lines[0]
 

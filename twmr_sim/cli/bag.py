@@ -72,16 +72,16 @@ def register(subparsers: Any) -> None:
 
 
 def _record(args: argparse.Namespace) -> int:
+    from twmr_control.core.validation import positive
     from twmr_sim.bag.reader import BagReader
-    from twmr_sim.bag.recorder import WriterOptions
+    from twmr_sim.bag.writer import WriterOptions
     from twmr_sim.errors import BagError
-    from twmr_control.core.errors import ParameterError
 
     options = WriterOptions(chunk_size=args.chunk_size, flush_period=args.flush_period,
                             max_bag_size=args.max_bag_size,
                             max_bag_duration=args.max_bag_duration)
-    if args.duration is not None and not args.duration > 0.0:
-        raise ParameterError(f'--duration must be positive, found {args.duration}')
+    if args.duration is not None:
+        positive('--duration', args.duration)
     if args.out is not None and args.out.exists():
         raise BagError(f'{args.out}: exists already (a recording never overwrites a bag)')
 
@@ -120,8 +120,8 @@ def _play(args: argparse.Namespace) -> int:
     if options.topics:
         reader.require_topics(options.topics)
 
-    from twmr_sim.bag.player_node import play_bag
     from twmr_control.ros.node import StopFlag
+    from twmr_sim.bag.player_node import play_bag
 
     stop = StopFlag()
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
