@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 import signal
 import sys
-from typing import Any, Callable, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -21,6 +21,7 @@ from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
     ParameterException,
+    ParameterUninitializedException,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation
@@ -127,23 +128,6 @@ def param_descriptor(param: Param) -> ParameterDescriptor:
     return result
 
 
-def descriptor(description: str, kind: Optional[int] = None, *,
-               float_range: Optional[Tuple[float, float]] = None,
-               int_range: Optional[Tuple[int, int]] = None,
-               read_only: bool = False) -> ParameterDescriptor:
-    """A ParameterDescriptor with an optional closed range (the bag nodes' form)."""
-    result = ParameterDescriptor(description=description, read_only=read_only)
-    if kind is not None:
-        result.type = kind
-    if float_range is not None:
-        result.floating_point_range = [FloatingPointRange(
-            from_value=float(float_range[0]), to_value=float(float_range[1]), step=0.0)]
-    if int_range is not None:
-        result.integer_range = [IntegerRange(
-            from_value=int(int_range[0]), to_value=int(int_range[1]), step=0)]
-    return result
-
-
 def packaged_config(schema: Schema) -> Flat:
     """The node's section (with ``/**``) of the installed config/paper.yaml.
 
@@ -196,8 +180,16 @@ def declare_schema(node: Node, schema: Schema,
 
 def current_values(node: Node, names: Sequence[str],
                    changes: Sequence[Parameter] = ()) -> Flat:
-    """The declared values, with ``changes`` (a pending set-parameters request) applied."""
-    flat = {name: node.get_parameter(name).value for name in names}
+    """The declared values, with ``changes`` (a pending set-parameters request) applied.
+
+    An array declared empty (by its type alone, as rclpy requires) reads as ``[]``.
+    """
+    flat = {}
+    for name in names:
+        try:
+            flat[name] = node.get_parameter(name).value
+        except ParameterUninitializedException:
+            flat[name] = []
     for parameter in changes:
         flat[parameter.name] = parameter.value
     return flat

@@ -17,11 +17,11 @@ import gc
 from pathlib import Path
 import sys
 import time
-from typing import Any, Mapping, Optional, Protocol, Sequence
+from typing import Any, Optional, Protocol, Sequence
 
 import rclpy
 from rclpy.context import Context
-from rclpy.exceptions import NameValidationException, ParameterUninitializedException
+from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -49,18 +49,6 @@ __all__ = ['PlayerNode', 'PlayStats', 'main', 'play', 'play_bag']
 
 CLOCK_TOPIC = '/clock'
 _SLEEP_SLICE = 0.05  # [s] longest sleep between two looks at the stop flag
-
-def _declare(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
-    """Declare ``SCHEMA`` on ``node``; return the checked values."""
-    try:
-        return declare_schema(node, SCHEMA, defaults)
-    except ParameterUninitializedException:
-        # declare_schema declares an empty array by its type only, which rclpy then reads
-        # back as uninitialised; every parameter is declared by now, so read it as [].
-        values = {p.name: node.get_parameter_or(p.name).value for p in SCHEMA}
-        return SCHEMA.check({k: [] if v is None else v for k, v in values.items()},
-                            node.get_name())
-
 
 class StopSignal(Protocol):
     """Anything with ``is_set()``, such as ``threading.Event``."""
@@ -143,7 +131,7 @@ class PlayerNode(Node):
     def _configure(self, bag: 'Optional[str | Path | BagReader]', options: PlayOptions
                    ) -> None:
         given_reader = bag if isinstance(bag, BagReader) else None
-        values = _declare(self, {
+        values = declare_schema(self, SCHEMA, {
             'bag': str(given_reader.path if given_reader else (bag or '')),
             'rate': options.rate, 'loop': options.loop, 'start_offset': options.start_offset,
             'topics': list(options.topics), 'remap': [f'{a}:={b}' for a, b in options.remap],

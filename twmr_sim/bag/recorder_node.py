@@ -27,7 +27,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import NameValidationException, ParameterUninitializedException
+from rclpy.exceptions import NameValidationException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -45,18 +45,6 @@ from twmr_sim.bag.recorder import DEFAULT_TOPICS, NODE_NAME, SCHEMA
 from twmr_sim.bag.writer import BagWriter, WriterOptions
 
 __all__ = ['RecorderNode', 'main', 'record', 'run_recorder']
-
-def _declare(node: Node, defaults: Mapping[str, Any]) -> dict[str, Any]:
-    """Declare ``SCHEMA`` on ``node``; return the checked values."""
-    try:
-        return declare_schema(node, SCHEMA, defaults)
-    except ParameterUninitializedException:
-        # declare_schema declares an empty array by its type only, which rclpy then reads
-        # back as uninitialised; every parameter is declared by now, so read it as [].
-        values = {p.name: node.get_parameter_or(p.name).value for p in SCHEMA}
-        return SCHEMA.check({k: [] if v is None else v for k, v in values.items()},
-                            node.get_name())
-
 
 def _type_hash(info: TopicEndpointInfo) -> str:
     text = str(getattr(info, 'topic_type_hash', ''))
@@ -137,7 +125,7 @@ class RecorderNode(Node):
         self._recorded: dict[str, _Recorded] = {}
         self._ignored: set[str] = set()
         self._own_timers: list[Any] = []
-        values = _declare(self, defaults)
+        values = declare_schema(self, SCHEMA, defaults)
         try:
             self.writer_options = WriterOptions(
                 chunk_size=values['chunk_size'], flush_period=values['flush_period'],
