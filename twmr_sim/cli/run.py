@@ -7,19 +7,14 @@ import argparse
 from pathlib import Path
 from typing import Any, Dict, List
 
-from twmr_sim.offline.outputs import (
-    default_run_dir,
-    staged_output,
-    write_metrics,
-    write_timeseries,
-)
-from twmr_control.core.parameters import parameter_file_text
-from twmr_sim.offline.runner import RunResult, TIMESERIES_COLUMNS, run_offline
+from twmr_sim.offline.outputs import default_run_dir, write_run
+from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options every simulating command shares."""
+    """Add the options every simulating command shares (--config, --scenario, --duration,
+    --switching, --set)."""
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS 2 parameter file (default: the installed config/paper.yaml)')
     parser.add_argument('--scenario', default=None, metavar='NAME|FILE',
@@ -36,6 +31,7 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def scenario_overrides(args: argparse.Namespace) -> List[str]:
+    """The ``NODE.PARAM=VALUE`` overrides of ``args``: --set, then --switching."""
     overrides = list(args.overrides)
     if args.switching:
         overrides.append(f'controller_node.switching={args.switching}')
@@ -43,25 +39,14 @@ def scenario_overrides(args: argparse.Namespace) -> List[str]:
 
 
 def load_scenario(args: argparse.Namespace) -> Scenario:
-    """The Scenario of ``args``: --config, then --scenario over it, then --set/--switching."""
+    """The Scenario of ``args``: --config, then --scenario over it, then --set/--switching.
+
+    Raises:
+        ParameterError: A parameter is missing or out of range.
+        ConfigFileError: A parameter file cannot be read.
+    """
     return Scenario.load(args.config, scenario_overrides(args), args.duration,
                          scenario=getattr(args, 'scenario', None))
-
-
-def write_run_files(folder: Path, result: RunResult, scenario: Scenario) -> Dict[str, Any]:
-    """Write ``metrics.json``, ``timeseries.csv`` and the ``parameters.yaml`` the run used
-    (a parameter file: ``--config`` it to repeat the run) into ``folder``."""
-    metrics = result.metrics()
-    write_metrics(folder / 'metrics.json', metrics)
-    (folder / 'parameters.yaml').write_text(parameter_file_text(scenario.parameters))
-    write_timeseries(folder / 'timeseries.csv', TIMESERIES_COLUMNS, result.timeseries)
-    return metrics
-
-
-def write_run(out: Path, result: RunResult, scenario: Scenario) -> Dict[str, Any]:
-    """``write_run_files`` into ``out``, atomically."""
-    with staged_output(out) as staging:
-        return write_run_files(staging, result, scenario)
 
 
 def _number(value: Any, digits: int) -> str:
@@ -70,6 +55,7 @@ def _number(value: Any, digits: int) -> str:
 
 
 def summary(metrics: Dict[str, Any]) -> str:
+    """The one-line summary ``twmr run`` prints of a run's metrics."""
     settling = metrics['settling_time_s']
     text = (f"settling 1cm/1deg {settling['1cm_1deg']} s, 1mm/0.5deg {settling['1mm_0.5deg']} s;"
             f" error RMS {_number(metrics['error_rms_mm'], 3)} mm; v mean "
@@ -84,6 +70,7 @@ def summary(metrics: Dict[str, Any]) -> str:
 
 
 def handle_run(args: argparse.Namespace) -> int:
+    """``twmr run``: run offline or through ROS, write the run folder, print a summary."""
     scenario = load_scenario(args)  # every parameter is checked before anything is written
     out = args.out or default_run_dir('offline' if args.offline else 'ros')
     if args.offline:
@@ -98,6 +85,7 @@ def handle_run(args: argparse.Namespace) -> int:
 
 
 def register(subparsers: Any) -> None:
+    """Add ``twmr run`` to the command line."""
     parser = subparsers.add_parser(
         'run', help='run a scenario (default: the paper) and write metrics, time series, bag',
         description='Run plant, path and controller: through ROS on sim time in lockstep '

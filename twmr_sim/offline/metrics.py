@@ -1,9 +1,7 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Run metrics, from time series on the true state (paper §IV claims, issue-defined keys).
-
-The same function serves the offline runner, the ROS run and ``twmr report`` on a bag.
-"""
+"""Run metrics from a time series on the true state: one function for the offline runner,
+the ROS run and ``twmr report``."""
 from __future__ import annotations
 
 import math
@@ -21,8 +19,20 @@ SETTLING_BANDS = {'1cm_1deg': (0.01, math.radians(1.0)),
 
 def settling_time(t: np.ndarray, e1: np.ndarray, e2: np.ndarray, e3: np.ndarray,
                   position_band: float, heading_band: float) -> Optional[float]:
-    """First time [s] after which |e1|, |e2| < position_band [m] and |e3| < heading_band [rad]
-    hold until the end; None if they do not hold at the end."""
+    """The time from which the errors stay inside the bands until the end.
+
+    Args:
+        t: Sample times [s].
+        e1: Along-track error [m].
+        e2: Cross-track error [m].
+        e3: Heading error [rad].
+        position_band: Bound on |e1| and |e2| [m].
+        heading_band: Bound on |e3| [rad].
+
+    Returns:
+        The first time [s] after which |e1|, |e2| < ``position_band`` and |e3| <
+        ``heading_band`` hold to the end; None if they do not hold at the end.
+    """
     inside = (np.abs(e1) < position_band) & (np.abs(e2) < position_band) & (
         np.abs(e3) < heading_band)
     if t.size == 0 or not inside[-1]:
@@ -32,21 +42,36 @@ def settling_time(t: np.ndarray, e1: np.ndarray, e2: np.ndarray, e3: np.ndarray,
 
 
 def _pair(values: np.ndarray) -> list:
+    """The two wheels' values as ``[right, left]`` floats."""
     return [float(values[0]), float(values[1])]
 
 
 def _or_none(value: float) -> Optional[float]:
+    """``value`` as a float, or None when it is not finite (JSON has no NaN)."""
     return float(value) if math.isfinite(value) else None
 
 
 def compute_metrics(t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any, phi_r: Any,
                     tau_r: Any, tau_l: Any, wall_s: float = float('nan')) -> Dict[str, Any]:
-    """The metrics of a run, from controller-rate samples.
+    """The metrics of a run (``metrics.json``), from controller-rate samples.
 
     Args:
-        t: sample times [s]; x, y, phi, v: the true state of M (odom frame; v [m/s]);
-        x_r, y_r, phi_r: the reference pose; tau_r, tau_l: commanded wheel torques [N·m];
-        wall_s: wall-clock time the simulation took [s] (NaN if not a simulation).
+        t: Sample times [s].
+        x: x of M in the odom frame, true state [m].
+        y: y of M [m].
+        phi: Heading φ of M [rad].
+        v: Linear velocity of M [m/s].
+        x_r: x of the reference R [m].
+        y_r: y of R [m].
+        phi_r: Heading of R [rad].
+        tau_r: Commanded right wheel torque [N·m].
+        tau_l: Commanded left wheel torque [N·m].
+        wall_s: Wall-clock time the simulation took [s]; NaN if not a simulation.
+
+    Returns:
+        Settling times [s] per band, error and velocity statistics over t > 10 s [mm, deg,
+        mm/s], torque peak, RMS and total variation per second ``[right, left]`` [N·m,
+        N·m/s], duration, wall time [s] and real-time factor; None where undefined.
     """
     t, x, y, phi, v, x_r, y_r, phi_r, tau_r, tau_l = (
         np.asarray(a, dtype=float) for a in (t, x, y, phi, v, x_r, y_r, phi_r, tau_r, tau_l))

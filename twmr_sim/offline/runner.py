@@ -2,13 +2,10 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The offline runner: plant at its rate, controller sampled at its rate with zero-order hold.
 
-The loop calls ``Plant.advance``, ``Trajectory.sample`` and ``control_step``; the ROS graph
-(plant, path and controller nodes) calls the very same ones, so a lockstep ROS run
-reproduces this one.
-
-With odometry faults (``Scenario.odometry.active``) the controller sees what an
-``OdometryChannel`` publishes instead of the truth and the plant runs under its
-``CommandWatchdog``; that path is chosen once per run, so the nominal loop is untouched.
+The loop calls ``Plant.advance``, ``Trajectory.sample`` and ``control_step``, as the ROS
+graph's plant, path and controller nodes do. With odometry faults
+(``Scenario.odometry.active``) the controller sees what an ``OdometryChannel`` publishes and
+the plant runs under its ``CommandWatchdog``.
 """
 from __future__ import annotations
 
@@ -18,36 +15,43 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from twmr_control.core.controller import ControllerState, ControlOutput, control_step
-from twmr_control.core.tracking import tracking_error
+from twmr_control.core.controller import ControllerState, control_step
 from twmr_sim.offline.metrics import compute_metrics
-from twmr_sim.plant.odometry import OdometryChannel
-from twmr_sim.plant.watchdog import CommandWatchdog
-from twmr_sim.plant.simulator import Plant
 from twmr_sim.offline.scenario import Scenario
+from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
+from twmr_sim.plant.odometry import OdometryChannel
+from twmr_sim.plant.simulator import Plant
+from twmr_sim.plant.watchdog import CommandWatchdog
 
-TIMESERIES_COLUMNS = ('t', 'x', 'y', 'phi', 'v', 'omega', 'x_r', 'y_r', 'phi_r', 'v_r',
-                      'omega_r', 'e1', 'e2', 'e3', 's1', 's2', 'tau_r', 'tau_l')
 
+def fault_counts(channel: OdometryChannel, watchdog: CommandWatchdog,
+                 controller_steps: int) -> Dict[str, Any]:
+    """What happened in a run with odometry faults (``RunResult.faults``).
 
-def timeseries_row(t: float, state: Tuple[float, ...], reference: Tuple[float, ...],
-                   output: ControlOutput) -> Tuple[float, ...]:
-    """One ``timeseries.csv`` row: true state, reference, errors of the true state, S and τ."""
-    x, y, phi, v, omega = state[:5]
-    e1, e2, e3 = tracking_error(x, y, phi, reference[0], reference[1], reference[2])
-    return (t, x, y, phi, v, omega, *reference, e1, e2, e3, output.s1, output.s2,
-            output.tau_r, output.tau_l)
+    Args:
+        channel: The odometry channel of the run.
+        watchdog: The plant's command watchdog.
+        controller_steps: Steps the controller computed.
+
+    Returns:
+        Samples published and dropped, the latency [s], the controller steps and the control
+        periods that applied the command timeout action.
+    """
+    return {'odometry_published': channel.published, 'odometry_dropped': channel.dropped,
+            'odometry_latency_s': channel.latency_ns * 1e-9,
+            'controller_steps': controller_steps,
+            'command_timeout_periods': watchdog.timeout_periods}
 
 
 @dataclass
 class RunResult:
-    """A finished run: samples at the controller rate (columns of TIMESERIES_COLUMNS).
+    """A finished run: one row per control instant.
 
     Attributes:
-        timeseries: one row per control instant, on the true state.
-        wall_s: wall-clock time of the simulation [s].
-        faults: for runs with odometry faults, counts of what happened (``run_offline``);
-            None for nominal runs.
+        timeseries: Rows of ``TIMESERIES_COLUMNS``, on the true state (SI units).
+        wall_s: Wall-clock time of the simulation [s].
+        faults: Counts of what happened (``fault_counts``) in a run with odometry faults;
+            None in a nominal run.
     """
 
     timeseries: np.ndarray
@@ -55,6 +59,7 @@ class RunResult:
     faults: Optional[Dict[str, Any]] = None
 
     def column(self, name: str) -> np.ndarray:
+        """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""
         return self.timeseries[:, TIMESERIES_COLUMNS.index(name)]
 
     def metrics(self) -> Dict[str, Any]:
@@ -69,7 +74,14 @@ class RunResult:
 
 
 def run_offline(scenario: Scenario) -> RunResult:
-    """Simulate ``scenario`` without ROS and return its time series."""
+    """Simulate ``scenario`` without ROS.
+
+    Args:
+        scenario: The set-up: plant, trajectory, controller and odometry faults.
+
+    Returns:
+        The time series at the control rate and the wall time.
+    """
     if scenario.odometry.active:
         return _run_with_faulty_odometry(scenario)
     plant = Plant(scenario.plant)
@@ -85,7 +97,8 @@ def run_offline(scenario: Scenario) -> RunResult:
         x, y, phi, v, omega = plant.state[:5]
         reference = sample(t)
         output = control_step(state, config, t, x, y, phi, v, omega, *reference)
-        rows.append(timeseries_row(t, plant.state, reference, output))
+        rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
+                                   (output.tau_r, output.tau_l)))
         if k < steps:
             plant.advance(output.tau_r, output.tau_l, period)
     wall = time.perf_counter() - started
@@ -93,16 +106,17 @@ def run_offline(scenario: Scenario) -> RunResult:
 
 
 def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
-    """``run_offline`` when the controller sees faulty odometry (module docstring).
+    """``run_offline`` when the controller sees what an ``OdometryChannel`` publishes.
 
-    At each control instant t_k the channel publishes a measurement stamped t_m <= t_k, or
-    nothing. On a measurement the controller steps with t = t_m and the reference sampled at
-    t_m (a stamped message is treated as of its stamp, so latency acts as a pure loop delay,
-    not as an along-track offset v_r·L), and its torque becomes the watchdog's command. On
-    nothing the controller does not step: the plant holds the last command until it is
-    ``command_timeout_s`` old, then applies the timeout action. Rows stay on the true state
-    and the reference at t_k; τ is the torque in force from t_k (the held command, or the
-    timeout action's), S the last one computed (NaN before the controller's first step).
+    At each control instant t_k the channel publishes a measurement stamped t_m ≤ t_k, or
+    nothing. On a measurement the controller steps at t_m with the reference sampled at t_m
+    and its torque becomes the watchdog's command; on nothing the plant holds the last
+    command until it is ``command_timeout_s`` old, then applies the timeout action.
+
+    Returns:
+        Rows on the true state and the reference at t_k, with the torque in force from t_k
+        and the last S computed (NaN before the controller's first step), and the fault
+        counts.
     """
     plant = Plant(scenario.plant)
     watchdog = CommandWatchdog(plant, scenario.watchdog)
@@ -131,14 +145,9 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
             controller_steps += 1
         tau_r, tau_l = watchdog.torque()
         reference = sample(t)
-        x, y, phi, v, omega = true_state[:5]
-        e1, e2, e3 = tracking_error(x, y, phi, reference[0], reference[1], reference[2])
-        rows.append((t, x, y, phi, v, omega, *reference, e1, e2, e3, s1, s2, tau_r, tau_l))
+        rows.append(timeseries_row(t, true_state, reference, (s1, s2), (tau_r, tau_l)))
         if k < steps:
             watchdog.advance(period)
     wall = time.perf_counter() - started
-    faults = {'odometry_published': channel.published, 'odometry_dropped': channel.dropped,
-              'odometry_latency_s': channel.latency_ns * 1e-9,
-              'controller_steps': controller_steps,
-              'command_timeout_periods': watchdog.timeout_periods}
-    return RunResult(np.array(rows, dtype=float), wall, faults)
+    return RunResult(np.array(rows, dtype=float), wall,
+                     fault_counts(channel, watchdog, controller_steps))

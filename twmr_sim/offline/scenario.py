@@ -30,7 +30,7 @@ from twmr_sim.plant.watchdog import (
     watchdog_config_from_parameters,
     WatchdogConfig,
 )
-from twmr_control.core.time import period_ns
+from twmr_control.core.time import NS_PER_S, period_ns
 from twmr_sim.plant.simulator import plant_config_from_parameters, PlantConfig
 from twmr_control.core.validation import positive
 
@@ -47,10 +47,17 @@ def available_scenarios() -> List[str]:
 
 
 def scenario_path(name_or_file: Union[str, Path]) -> Path:
-    """The file of a scenario given by NAME (``config/scenarios/NAME.yaml``) or by path.
+    """The file of a scenario.
 
-    Anything with a path separator or a ``.yaml``/``.yml`` suffix is a file; an unknown
-    NAME raises ParameterError listing the available names.
+    Args:
+        name_or_file: A NAME of ``config/scenarios/NAME.yaml``, or a file: anything with a
+            path separator or a ``.yaml``/``.yml`` suffix, or an existing file.
+
+    Returns:
+        The scenario's parameter file.
+
+    Raises:
+        ParameterError: An unknown NAME; the message lists the available ones.
     """
     text = str(name_or_file)
     if '/' in text or text.endswith(('.yaml', '.yml')) or Path(text).is_file():
@@ -67,11 +74,14 @@ class Scenario:
     """Plant, controller, reference and timing of one run.
 
     Attributes:
-        control_period_ns: controller period [ns]; the plant holds each torque this long.
-        duration_s: simulated time [s]; default the path's duration (245.66 s for the paper).
-        parameters: the node parameters it was built from (for the ROS graph).
-        odometry: odometry faults between plant and controller (default: none).
-        watchdog: the plant's command timeout and timeout action.
+        plant: The plant's configuration.
+        controller: The controller's configuration.
+        trajectory: The reference trajectory of the path node.
+        control_period_ns: Controller period [ns]; the plant holds each torque this long.
+        duration_s: Simulated time [s]; default the path's duration (245.66 s for the paper).
+        parameters: The node parameters it was built from (for the ROS graph).
+        odometry: Odometry faults between plant and controller (default: none).
+        watchdog: The plant's command timeout and timeout action.
     """
 
     plant: PlantConfig
@@ -86,11 +96,21 @@ class Scenario:
     @property
     def steps(self) -> int:
         """Number of control periods in the run (samples are steps + 1, from t = 0)."""
-        return round(self.duration_s * 1e9 / self.control_period_ns)
+        return round(self.duration_s * NS_PER_S / self.control_period_ns)
 
     @classmethod
     def from_parameters(cls, files: Dict[str, Flat],
                         duration_s: Optional[float] = None) -> 'Scenario':
+        """From parameter files' content (``load_parameters``).
+
+        Args:
+            files: The node parameters by node.
+            duration_s: Simulated time [s] (default: the path's duration).
+
+        Raises:
+            ParameterError: A parameter is missing or out of range, or plant and controller
+                do not share a control period.
+        """
         plant_flat = node_parameters(files, 'plant_node')
         controller_flat = node_parameters(files, 'controller_node')
         plant = plant_config_from_parameters(plant_flat)
@@ -102,8 +122,9 @@ class Scenario:
                                  'plant_node.control_rate_hz')
         if plant_period != period or period % plant.step_ns:
             raise ParameterError(
-                'control_rate_hz: plant and controller must share one control period that is '
-                f'a whole number of plant steps (plant_node.rate_hz = {plant.rate_hz:g})')
+                'control_rate_hz: expected one control period for plant and controller, a '
+                f'whole number of plant steps (plant_node.rate_hz = {plant.rate_hz:g}), got '
+                f'{plant_period} ns for the plant and {period} ns for the controller')
         watchdog = watchdog_config_from_parameters(plant_flat)
         check_command_timeout(watchdog, period)
         duration = trajectory.duration if duration_s is None else positive(
@@ -118,10 +139,14 @@ class Scenario:
         """From a parameter file (default config/paper.yaml) and ``NODE.PARAM=VALUE``s.
 
         Args:
-            config: the base parameter file (default: config/paper.yaml).
+            config: The base parameter file (default: config/paper.yaml).
             overrides: ``NODE.PARAM=VALUE`` strings, applied last.
-            duration_s: simulated time [s] (default: the path's duration).
-            scenario: a scenario NAME or file layered over ``config`` (``scenario_path``).
+            duration_s: Simulated time [s] (default: the path's duration).
+            scenario: A scenario NAME or file layered over ``config`` (``scenario_path``).
+
+        Raises:
+            ParameterError: A parameter is missing or out of range, or no such scenario.
+            ConfigFileError: A parameter file cannot be read.
         """
         if scenario is None:
             return cls.from_parameters(load_parameters(config, overrides), duration_s)

@@ -3,10 +3,9 @@
 """``twmr run`` through ROS: plant, path and controller nodes (and a recorder) in one process
 on one executor, lockstep on sim time.
 
-The nodes are the same classes ``ros2 run`` starts; they exchange real DDS messages. The
-time series is taken from the nodes' in-process observers at each step (true state from the
-plant, reference and output from the controller) and run through the same ``timeseries_row``
-and metrics as the offline runner.
+The nodes are the classes ``ros2 run`` starts and exchange real DDS messages. The time series
+comes from the nodes' in-process observers (true state from the plant, S from the controller)
+through the offline runner's ``timeseries_row`` and metrics.
 """
 from __future__ import annotations
 
@@ -27,33 +26,39 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from twmr_control.core.controller import ControlOutput
+from twmr_control.core.errors import TwmrError
+from twmr_control.core.parameters import node_parameters
+from twmr_control.core.trajectory import ReferencePoint, Trajectory
 from twmr_control.ros.controller_node import ControllerNode
 from twmr_control.ros.path_node import PathNode
-from twmr_control.core.tracking import tracking_error
-from twmr_control.core.trajectory import ReferencePoint, Trajectory
-from twmr_sim.plant.dynamics import State
-from twmr_control.core.errors import TwmrError
-from twmr_sim.offline.outputs import staged_output
-from twmr_control.core.parameters import node_parameters
-from twmr_sim.ros.plant_node import PlantNode
-from twmr_sim.offline.runner import RunResult
+from twmr_sim.offline.outputs import staged_output, write_run_files
+from twmr_sim.offline.runner import fault_counts, RunResult
 from twmr_sim.offline.scenario import Scenario
+from twmr_sim.offline.timeseries import timeseries_row
+from twmr_sim.plant.dynamics import State
+from twmr_sim.ros.plant_node import PlantNode
 
 STALL_TIMEOUT_S = 30.0
 ODOM_TIMEOUT_OFF_S = 3600.0  # the controller's odometry timeout in lockstep (its maximum)
 
 
 def _overrides(scenario: Scenario, node: str, extra: Dict[str, Any]) -> List[Parameter]:
+    """The parameters of ``node`` in ``scenario``, with ``extra`` on top, as rclpy overrides."""
     flat = node_parameters(scenario.parameters, node)
     flat.update(extra)
     return [Parameter(name, value=value) for name, value in flat.items()]
 
 
 class RunMonitor:
-    """Builds the time-series rows in-process: one per control period, when the plant
-    decides the torque in force from t_k, with the true state, the reference at t_k, the
-    errors of the true state and the last S the controller computed (as the offline runner's
-    rows)."""
+    """The time-series rows of a graph run, built in-process as the offline runner's.
+
+    One row per control period, when the plant decides the torque in force from t_k: the
+    true state, the reference at t_k, the errors of the true state and the last S the
+    controller computed.
+
+    Args:
+        trajectory: The path node's trajectory (the reference at t_k).
+    """
 
     def __init__(self, trajectory: Trajectory) -> None:
         self.rows: List[Tuple[float, ...]] = []
@@ -64,25 +69,31 @@ class RunMonitor:
 
     def on_output(self, t_ns: int, measured: Tuple[float, ...], reference: ReferencePoint,
                   output: ControlOutput) -> None:
+        """The controller's output listener: keep S of its last step."""
         self._surfaces = (output.s1, output.s2)
 
     def on_step(self, t_ns: int, state: State, torque: Tuple[float, float]) -> None:
+        """The plant's step listener: one row at t_k = ``t_ns`` [ns] with ``torque`` [N·m]."""
         if self.first_output_at is None:
             self.first_output_at, self.first_output_cpu = time.perf_counter(), time.process_time()
         t = t_ns * 1e-9
-        x, y, phi, v, omega = state[:5]
-        reference = self._sample(t)
-        e1, e2, e3 = tracking_error(x, y, phi, reference[0], reference[1], reference[2])
-        self.rows.append((t, x, y, phi, v, omega, *reference, e1, e2, e3, *self._surfaces,
-                          *torque))
+        self.rows.append(timeseries_row(t, state, self._sample(t), self._surfaces, torque))
 
     @property
     def t(self) -> float:
+        """Time of the last row [s] (0 before the first)."""
         return self.rows[-1][0] if self.rows else 0.0
 
 
 class InProcessGraph:
-    """The three nodes of a scenario on one executor in one rclpy context."""
+    """The three nodes of a scenario on one executor in one rclpy context.
+
+    Args:
+        scenario: The set-up; the nodes get its parameters, on sim time, the plant in lockstep.
+        context: The rclpy context of the nodes and the executor.
+        executor: ``single`` (SingleThreadedExecutor) or ``events`` (EventsExecutor).
+        namespace: Namespace of the three nodes.
+    """
 
     def __init__(self, scenario: Scenario, context: Context, executor: str = 'single',
                  namespace: str = '') -> None:
@@ -110,15 +121,20 @@ class InProcessGraph:
         self.controller.output_listeners.append(self.monitor.on_output)
 
     def add_recorder(self, recorder: Any) -> None:
-        """Add a RecorderNode and wait until it has matched every publisher it records."""
+        """Add a RecorderNode and wait until it has matched every publisher it records.
+
+        Raises:
+            TwmrError: It did not match them, or receive the latched messages, in
+                ``STALL_TIMEOUT_S``.
+        """
         self.nodes.append(recorder)
         for node in (self.path, self.controller, recorder):  # the plant starts once added
             self.executor.add_node(node)
         if not recorder.wait_until_ready(self.executor, timeout_sec=STALL_TIMEOUT_S,
                                          topics=self.recorded_topics()):
-            raise TwmrError('recorder: not matched with the publishers of '
-                            + ', '.join(recorder.missing_topics() or self.recorded_topics())
-                            + f' after {STALL_TIMEOUT_S:g} s')
+            raise TwmrError(f'recorder: expected a match with every publisher within '
+                            f'{STALL_TIMEOUT_S:g} s, got none for '
+                            + ', '.join(recorder.missing_topics() or self.recorded_topics()))
         # The latched path and first reference were published before the recorder existed:
         # it gets them from the writers' history, which keeps only the last 10, so it must
         # have them before the plant starts and the reference stream pushes them out.
@@ -136,11 +152,13 @@ class InProcessGraph:
             if not short:
                 return
             if time.monotonic() > deadline:
-                raise TwmrError(f'recorder: messages missing {when}: ' + ', '.join(
-                    f'{name} {got}/{count}' for name, (got, count) in short.items()))
+                raise TwmrError(f'recorder: expected every message published {when}, got '
+                                + ', '.join(f'{name} {got}/{count}'
+                                            for name, (got, count) in short.items()))
             self.executor.spin_once(timeout_sec=0.05)
 
     def recorded_topics(self) -> List[str]:
+        """The fully qualified names of the topics a recorder must hold."""
         return [self.plant.resolve_topic_name(name) for name in self.expected_counts()]
 
     def expected_counts(self) -> Dict[str, int]:
@@ -160,9 +178,15 @@ class InProcessGraph:
     def run(self) -> float:
         """Spin until the controller has answered the last stamp.
 
-        Returns the wall time [s] of the loop from the first step (t = 0) to the last, so
-        discovery and start-up are not counted; ``cpu_s`` is the process CPU time over the
-        same span (all threads, DDS included), ``startup_s`` the time before t = 0.
+        Also sets ``cpu_s``, the process CPU time (all threads, DDS included) over the same
+        span [s], and ``startup_s``, the time before t = 0 [s].
+
+        Returns:
+            The wall time of the loop from the first step (t = 0) to the last [s], without
+            discovery and start-up.
+
+        Raises:
+            TwmrError: The plant did not advance for ``STALL_TIMEOUT_S``.
         """
         for node in self.nodes[:3]:
             if node not in self.executor.get_nodes():
@@ -182,25 +206,23 @@ class InProcessGraph:
             if monitor.t != last_t:
                 last_t, last_progress = monitor.t, now
             elif now - last_progress > STALL_TIMEOUT_S:
-                raise TwmrError(f'ROS graph stalled at t = {monitor.t:.2f} s: the plant did '
-                                f'not advance for {STALL_TIMEOUT_S:g} s')
+                raise TwmrError(f'ROS graph: expected the plant to advance within '
+                                f'{STALL_TIMEOUT_S:g} s, got a stall at t = {monitor.t:.2f} s')
         end, end_cpu = time.perf_counter(), time.process_time()
         self.startup_s = (monitor.first_output_at or end) - started
         self.cpu_s = end_cpu - (monitor.first_output_cpu or end_cpu)
         return end - (monitor.first_output_at or end)
 
     def result(self, wall_s: float) -> RunResult:
+        """The run's rows with ``wall_s`` [s], and the fault counts under odometry faults."""
         faults = None
-        if self.scenario.odometry.active:  # the same counts as the offline runner's
-            channel = self.plant.channel
-            faults = {'odometry_published': channel.published,
-                      'odometry_dropped': channel.dropped,
-                      'odometry_latency_s': channel.latency_ns * 1e-9,
-                      'controller_steps': self.controller.published_states,
-                      'command_timeout_periods': self.plant.watchdog.timeout_periods}
+        if self.scenario.odometry.active:
+            faults = fault_counts(self.plant.channel, self.plant.watchdog,
+                                  self.controller.published_states)
         return RunResult(np.array(self.monitor.rows, dtype=float), wall_s, faults)
 
     def close(self) -> None:
+        """Shut the executor down and destroy the nodes."""
         self.executor.shutdown()
         for node in reversed(self.nodes):
             node.destroy_node()
@@ -210,10 +232,19 @@ def run_graph(scenario: Scenario, executor: str = 'single',
               bag: Optional[Path] = None) -> RunResult:
     """Run ``scenario`` through the ROS graph in a private rclpy context.
 
-    With ``bag``, a recorder in the same executor records every message of the run there:
-    it is subscribed and matched to every publisher before the plant starts, and the run
-    ends only once it holds every message the nodes published. The bag is closed (complete
-    and indexed) even when the run fails.
+    Args:
+        scenario: The set-up.
+        executor: ``single`` or ``events``.
+        bag: Where a recorder on the same executor records every message of the run; it is
+            matched to every publisher before the plant starts, the run ends once it holds
+            every message published, and the bag is closed (complete and indexed) even when
+            the run fails. None: no recording.
+
+    Returns:
+        The time series and the wall time of the loop.
+
+    Raises:
+        TwmrError: The graph stalled, or the recorder missed messages.
     """
     context = Context()
     rclpy.init(context=context)
@@ -234,8 +265,20 @@ def run_graph(scenario: Scenario, executor: str = 'single',
 
 def run_ros(scenario: Scenario, out: Path, record: bool = True,
             executor: str = 'single') -> Dict[str, Any]:
-    """``twmr run`` (ROS mode): run, then write metrics.json, timeseries.csv and bag/."""
-    from twmr_sim.cli.run import write_run_files
+    """``twmr run`` through ROS: run, then write the run folder (``write_run_files``, bag/).
+
+    Args:
+        scenario: The set-up.
+        out: The run folder, written through a staging folder.
+        record: Record the run into ``out/bag``.
+        executor: ``single`` or ``events``.
+
+    Returns:
+        The metrics written.
+
+    Raises:
+        TwmrError: The run failed; what was recorded until then is kept in ``out/bag``.
+    """
     with staged_output(out) as staging:
         bag = staging / 'bag' if record else None
         try:
