@@ -26,7 +26,7 @@ from twmr_control.ros.controller_node import ControllerNode
 from twmr_control.core.tracking import tracking_error
 from twmr_sim.bag.recorder_node import RecorderNode
 from twmr_control.core.parameters import load_parameters
-from twmr_sim.analysis.report import replay
+from twmr_sim.analysis.replay import replay
 from twmr_control.ros.conversions import fill_odometry
 
 from ros_helpers import shut_down, spin_for, spin_until, state_of

@@ -69,7 +69,7 @@ from twmr_control.core.dynamics import inertia_matrix
 from twmr_control.ros.conversions import read_odometry, stamp_to_ns
 from twmr_control.core.parameters import load_parameters
 from twmr_sim.ros.plant_node import WATCHDOG
-from twmr_sim.analysis.report import replay
+from twmr_sim.analysis.replay import replay
 from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
 

@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from twmr_sim.cli.main import main
-from twmr_sim.analysis.report import RunData
+from twmr_sim.analysis.run_data import RunData
 
 DURATION_S = 12.0  # > 10 s, so the steady-state metrics exist
 STEPS = 1201

@@ -19,7 +19,7 @@ from twmr_control.core.errors import TwmrError
 COMMAND_MODULES = (
     'twmr_sim.cli.run',
     'twmr_sim.cli.bag',
-    'twmr_sim.analysis.report',
+    'twmr_sim.cli.report',
     'twmr_sim.analysis.compare',
     'twmr_sim.sweep',
     'twmr_sim.analysis.bench',

@@ -1,0 +1,244 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``twmr replay-check``: a recorded run's odometry through a fresh controller, compared with
+the torques the controller recorded."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple
+
+from twmr_control.core.controller import (
+    ControllerConfig,
+    ControllerState,
+    control_step,
+    controller_config_from_parameters,
+)
+from twmr_control.core.parameters import load_parameters, node_parameters
+from twmr_control.core.reference import ReferenceBuffer
+from twmr_control.core.time import NS_PER_S
+from twmr_control.core.trajectory import ReferencePoint
+from twmr_sim.analysis.run_data import (
+    bag_path,
+    odometry_values,
+    STATE_TOPIC,
+    state_row,
+    state_stamp_ns,
+    topic_name,
+    Values,
+)
+from twmr_sim.bag.reader import BagReader
+from twmr_sim.errors import BagError
+
+REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R used
+
+Torque = Tuple[float, float]
+# (stamp [ns], replayed torque, recorded torque or None) [N·m]
+Replayed = Tuple[int, Torque, Optional[Torque]]
+# A ~/state row: stamp [ns], R used, integral zero (S = e_v), number of the state message
+StateStep = Tuple[int, ReferencePoint, bool, float]
+
+
+class ReplayCheck(NamedTuple):
+    """The outcome of ``replay_check``.
+
+    Attributes:
+        compared: Replayed torques that had a recorded one.
+        mismatches: Of those, the ones not equal to the last bit.
+        worst_nm: The largest |Δτ| of a wheel [N·m].
+        first: (stamp [ns], replayed, recorded) of the first mismatch, or None.
+    """
+
+    compared: int
+    mismatches: int
+    worst_nm: float
+    first: Optional[Tuple[int, Torque, Torque]]
+
+
+def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str]
+                      ) -> Dict[str, Any]:
+    """The parameters to replay ``run`` with.
+
+    Args:
+        run: A run folder, a bag folder or an ``.mcap`` file.
+        config: A parameter file; None: the run's ``parameters.yaml`` (beside its bag), else
+            the paper's.
+        overrides: ``NODE.PARAM=VALUE`` overrides on top.
+
+    Returns:
+        The parameter files' content, as ``load_parameters`` gives it.
+    """
+    if config is None:
+        for candidate in (Path(run) / 'parameters.yaml',
+                          bag_path(Path(run)).parent / 'parameters.yaml'):
+            if candidate.is_file():
+                config = candidate
+                break
+    return load_parameters(config, list(overrides))
+
+
+def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Replayed]:
+    """Feed a recorded run's odometry to a fresh controller.
+
+    With the controller's ``~/state`` in the bag the replay follows it: the stamps it
+    computed, in its order, each with the odometry of that stamp and the reference it used,
+    from each step where the integral was zero (S = e_v) on. Without it (or from an older
+    ``~/state`` without the reference) ``odom`` and ``reference`` go through the controller
+    node's rules in recorded order: non-finite or non-newer odometry dropped, reference by
+    stamp or carried forward.
+
+    Args:
+        run: A run folder, a bag folder or an ``.mcap`` file.
+        files: The parameters (``replay_parameters``); ``controller_node``'s are used.
+        namespace: Robot namespace of the topics.
+
+    Yields:
+        (odometry stamp [ns], replayed (τ_right, τ_left) [N·m], recorded torque or None).
+
+    Raises:
+        BagError: The bag cannot be read or lacks ``odom`` or ``reference``.
+    """
+    flat = node_parameters(files, 'controller_node')
+    config = controller_config_from_parameters(flat)
+    reader = BagReader(bag_path(run))
+    odom, reference = reader.require_topics([topic_name(namespace, 'odom'),
+                                             topic_name(namespace, 'reference')])
+    state_topic = reader.resolve_topic(topic_name(namespace, STATE_TOPIC))
+    recorded: Dict[int, Torque] = {}
+    steps: List[StateStep] = []
+    if state_topic is not None:
+        for _, msg in reader.deserialized([state_topic]):
+            row = state_row(msg)
+            if 'tau_r' in row:
+                t_ns = state_stamp_ns(row)
+                recorded[t_ns] = (row['tau_r'], row['tau_l'])
+                if 'x_r' in row and 'step' in row:
+                    steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
+                                  row['s1'] == row['e_v1'] and row['s2'] == row['e_v2'],
+                                  row['step']))
+    if steps:
+        measured: Dict[int, Values] = {}
+        for _, msg in reader.deserialized([odom]):
+            t_ns, values = odometry_values(msg)
+            if all(map(math.isfinite, values)):
+                measured.setdefault(t_ns, values)
+        yield from _follow_state(steps, measured, recorded, config)
+        return
+    sync = flat.get('reference_sync', 'auto')
+    exact = sync == 'exact' or (sync == 'auto' and bool(flat.get('use_sim_time', False)))
+    max_gap_ns = round(float(flat.get('reference_max_gap_s', 10.0)) * NS_PER_S)
+    state = ControllerState()
+    buffer = ReferenceBuffer()
+    pending: Optional[Tuple[int, Values]] = None
+    last: Optional[int] = None
+
+    def step(t_ns: int, values: Values) -> Replayed:
+        ref = buffer.at(t_ns, max_gap_ns)
+        out = control_step(state, config, t_ns * 1e-9, *values, *ref)  # type: ignore[misc]
+        return t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
+
+    messages = [(message.topic == reference, *odometry_values(msg))
+                for message, msg in reader.deserialized([odom, reference])]
+    if exact:
+        # Exact sync (lockstep): each odometry message was answered with the reference of
+        # its own stamp, whatever order the recorder happened to receive them in.
+        by_stamp = {t_ns: ReferencePoint(*values) for is_reference, t_ns, values in messages
+                    if is_reference and all(map(math.isfinite, values))}
+        for is_reference, t_ns, values in messages:
+            if is_reference or not all(map(math.isfinite, values)) \
+                    or (last is not None and t_ns <= last) or t_ns not in by_stamp:
+                continue
+            last = t_ns
+            out = control_step(state, config, t_ns * 1e-9, *values, *by_stamp[t_ns])
+            yield t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
+        return
+    # Extrapolate sync (wall time): the latest reference received before each odometry.
+    for is_reference, t_ns, values in messages:
+        if is_reference:
+            if all(map(math.isfinite, values)):
+                buffer.add(t_ns, ReferencePoint(*values))
+            if pending is not None and buffer.at(pending[0], max_gap_ns) is not None:
+                yield step(*pending)
+                pending = None
+            continue
+        if not all(map(math.isfinite, values)) or (last is not None and t_ns <= last):
+            continue
+        last = t_ns
+        if buffer.at(t_ns, max_gap_ns) is None:
+            pending = (t_ns, values)
+            continue
+        yield step(t_ns, values)
+
+
+def _follow_state(steps: List[StateStep], measured: Dict[int, Values],
+                  recorded: Dict[int, Torque], config: ControllerConfig
+                  ) -> Iterator[Replayed]:
+    """``replay`` along the recorded ``~/state`` rows.
+
+    The integral is known from a step where it was zero (the controller's first, or its
+    restart after an odometry timeout) until a state or its odometry is missing from the bag.
+
+    Args:
+        steps: The ``~/state`` rows in recorded order.
+        measured: The finite odometry by stamp [ns].
+        recorded: The recorded torque by stamp [ns].
+        config: The controller's configuration.
+
+    Yields:
+        As ``replay``.
+    """
+    state = ControllerState()
+    known = False  # whether our integral is the controller's
+    previous = -1.0
+    for t_ns, used, integral_zero, number in steps:
+        if number != previous + 1:  # the recorder missed a state: unknown until a restart
+            known = False
+        previous = number
+        if integral_zero:
+            state.reset()
+            known = True
+        values = measured.get(t_ns)
+        if values is None:  # the recorder missed its odometry: the same
+            known = False
+        if not known:
+            continue
+        out = control_step(state, config, t_ns * 1e-9, *values, *used)
+        torque = (out.tau_r, out.tau_l)
+        if not all(map(math.isfinite, torque)):  # the node sends zero and restarts
+            torque = (0.0, 0.0)
+            state.reset()
+        yield t_ns, torque, recorded[t_ns]
+
+
+def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> ReplayCheck:
+    """Compare each replayed torque (``replay``) with the recorded one, to the last bit.
+
+    Args:
+        run: A run folder, a bag folder or an ``.mcap`` file.
+        files: The parameters (``replay_parameters``).
+        namespace: Robot namespace of the topics.
+
+    Returns:
+        The counts and the first mismatch.
+
+    Raises:
+        BagError: The bag cannot be read, or no replayed torque had a recorded one.
+    """
+    compared = mismatches = 0
+    worst = 0.0
+    first: Optional[Tuple[int, Torque, Torque]] = None
+    for t_ns, replayed, recorded in replay(Path(run), files, namespace):
+        if recorded is None:
+            continue
+        compared += 1
+        difference = max(abs(replayed[0] - recorded[0]), abs(replayed[1] - recorded[1]))
+        worst = max(worst, difference)
+        if replayed != recorded:
+            mismatches += 1
+            if first is None:
+                first = (t_ns, replayed, recorded)
+    if compared == 0:
+        raise BagError(f'{bag_path(Path(run))}: expected recorded torques to compare with '
+                       f'({STATE_TOPIC} with tau_r, tau_l, and a step where the integral is '
+                       'known: the first or one after an odometry timeout, S = e_v), got none')
+    return ReplayCheck(compared, mismatches, worst, first)
