@@ -14,8 +14,8 @@ from twmr_control.core.controller import (
     control_step,
     controller_config_from_parameters,
 )
+from twmr_control.core.pairing import Odometry, OdometryPairing, Pair
 from twmr_control.core.parameters import load_parameters, node_parameters
-from twmr_control.core.reference import ReferenceBuffer
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.trajectory import ReferencePoint
 from twmr_sim.analysis.run_data import (
@@ -37,6 +37,8 @@ Torque = Tuple[float, float]
 Replayed = Tuple[int, Torque, Optional[Torque]]
 # A ~/state row: stamp [ns], R used, integral zero (S = e_v), number of the state message
 StateStep = Tuple[int, ReferencePoint, bool, float]
+# A recorded odom or reference message: is a reference, log time [ns], stamp [ns], values
+Recorded = Tuple[bool, int, int, Values]
 
 
 class ReplayCheck(NamedTuple):
@@ -84,8 +86,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     computed, in its order, each with the odometry of that stamp and the reference it used,
     from each step where the integral was zero (S = e_v) on. Without it (or from an older
     ``~/state`` without the reference) ``odom`` and ``reference`` go through the controller
-    node's rules in recorded order: non-finite or non-newer odometry dropped, reference by
-    stamp or carried forward.
+    node's pairing rules (``OdometryPairing``) in recorded order.
 
     Args:
         run: A run folder, a bag folder or an ``.mcap`` file.
@@ -126,48 +127,50 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
         return
     sync = flat.get('reference_sync', 'auto')
     exact = sync == 'exact' or (sync == 'auto' and bool(flat.get('use_sim_time', False)))
-    max_gap_ns = round(float(flat.get('reference_max_gap_s', 10.0)) * NS_PER_S)
-    state = ControllerState()
-    buffer = ReferenceBuffer()
-    pending: Optional[Tuple[int, Values]] = None
-    last: Optional[int] = None
-
-    def step(t_ns: int, values: Values) -> Replayed:
-        ref = buffer.at(t_ns, max_gap_ns)
-        out = control_step(state, config, t_ns * 1e-9, *values, *ref)  # type: ignore[misc]
-        return t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
-
-    messages = [(message.topic == reference, *odometry_values(msg))
+    messages = [(message.topic == reference, message.log_time_ns, *odometry_values(msg))
                 for message, msg in reader.deserialized([odom, reference])]
+    state = ControllerState()
+    for odometry, used in _paired(messages, exact,
+                                  round(float(flat.get('reference_max_gap_s', 10.0)) * NS_PER_S),
+                                  float(flat.get('reference_timeout_s', 0.2))):
+        out = control_step(state, config, odometry.t_ns * 1e-9, *odometry[1:], *used)
+        yield odometry.t_ns, (out.tau_r, out.tau_l), recorded.get(odometry.t_ns)
+
+
+def _paired(messages: List[Recorded], exact: bool, max_gap_ns: int,
+            reference_timeout_s: float) -> Iterator[Pair]:
+    """The odometry the controller node computes, with its reference, from recorded messages.
+
+    Under exact sync (lockstep) each odometry message was answered with the reference of its
+    own stamp whatever order the recorder received them in, so every reference goes in first.
+
+    Args:
+        messages: The recorded ``odom`` and ``reference`` messages in recorded order.
+        exact: ``reference_sync`` is exact.
+        max_gap_ns: ``reference_max_gap_s`` [ns].
+        reference_timeout_s: ``reference_timeout_s`` [s].
+
+    Yields:
+        Each pair to compute, in the order the node computes them.
+    """
+    def receive_s(log_time_ns: int) -> float:
+        return log_time_ns * 1e-9
+
     if exact:
-        # Exact sync (lockstep): each odometry message was answered with the reference of
-        # its own stamp, whatever order the recorder happened to receive them in.
-        by_stamp = {t_ns: ReferencePoint(*values) for is_reference, t_ns, values in messages
-                    if is_reference and all(map(math.isfinite, values))}
-        for is_reference, t_ns, values in messages:
-            if is_reference or not all(map(math.isfinite, values)) \
-                    or (last is not None and t_ns <= last) or t_ns not in by_stamp:
-                continue
-            last = t_ns
-            out = control_step(state, config, t_ns * 1e-9, *values, *by_stamp[t_ns])
-            yield t_ns, (out.tau_r, out.tau_l), recorded.get(t_ns)
-        return
-    # Extrapolate sync (wall time): the latest reference received before each odometry.
-    for is_reference, t_ns, values in messages:
-        if is_reference:
-            if all(map(math.isfinite, values)):
-                buffer.add(t_ns, ReferencePoint(*values))
-            if pending is not None and buffer.at(pending[0], max_gap_ns) is not None:
-                yield step(*pending)
-                pending = None
-            continue
-        if not all(map(math.isfinite, values)) or (last is not None and t_ns <= last):
-            continue
-        last = t_ns
-        if buffer.at(t_ns, max_gap_ns) is None:
-            pending = (t_ns, values)
-            continue
-        yield step(t_ns, values)
+        references = [message for message in messages if message[0]]
+        pairing = OdometryPairing(True, max_gap_ns, reference_timeout_s,
+                                  capacity=len(references) + 1)
+        for _, log_time_ns, t_ns, values in references:
+            pairing.add_reference(t_ns, ReferencePoint(*values), receive_s(log_time_ns))
+        messages = [message for message in messages if not message[0]]
+    else:
+        pairing = OdometryPairing(False, max_gap_ns, reference_timeout_s)
+    for is_reference, log_time_ns, t_ns, values in messages:
+        now_s = receive_s(log_time_ns)
+        pair = pairing.add_reference(t_ns, ReferencePoint(*values), now_s) if is_reference \
+            else pairing.add_odometry(Odometry(t_ns, *values), now_s)
+        if pair is not None:
+            yield pair
 
 
 def _follow_state(steps: List[StateStep], measured: Dict[int, Values],
