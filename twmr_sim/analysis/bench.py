@@ -2,64 +2,50 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``twmr bench``: every speed figure of the project, measured side by side in one run.
 
-These machines are noisy, so each row is the median over repeats with its spread (min and
-max), and the ROS rows come with the bare rclpy hop rate measured in the same run, so the
-ratio between them means something where absolute times do not. Rows:
-
-- offline paper run: wall time and real-time factor;
-- in-process lockstep ROS run (SingleThreadedExecutor, and the opt-in EventsExecutor):
-  steps/s and real-time factor, the bare rclpy ping-pong hop rate in the same kind of
-  executor, the hops a step takes (message deliveries, counted from the graph's matched
-  subscriptions) and the fraction of the hop limit the graph reaches;
-- cross-process lockstep (three processes): steps/s;
-- the control law alone: µs per ``control_step``;
-- odometry-to-torque latency across processes (a Python driver ↔ ``controller_node``);
-- the recorder: sustained messages/s with zero loss, in one process;
-- the batch engine: variants per second of the full paper run (``twmr sweep`` of
-  ``config/sweeps/robustness.yaml``).
-
-``--quick`` shortens everything (a smoke test: it finishes in about a minute); the table is
-also written as JSON (``--out``) so successive runs can be compared.
+Each row is the median over repeats with its min and max; the ROS rows come with the bare
+rclpy hop rate measured in the same run (``bench_ros``). ``BENCHES`` lists the rows.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
-from pathlib import Path
 import platform
-import shutil
 import statistics
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
-from twmr_control.core.parameters import paper_config_path
+from twmr_sim.analysis.bench_ros import (
+    bench_cross_process,
+    bench_in_process,
+    bench_latency,
+    bench_recorder,
+)
+from twmr_sim.analysis.bench_table import Row, summary_row
 from twmr_sim.offline.scenario import Scenario
-
-Row = Dict[str, Any]
-
-
-def _summary(name: str, unit: str, values: Sequence[float], **extra: Any) -> Row:
-    return {'name': name, 'unit': unit, 'median': statistics.median(values),
-            'min': min(values), 'max': max(values), 'repeats': len(values), **extra}
-
-
-# ------------------------------------------------------------------ pure
 
 
 def bench_offline(duration_s: Optional[float], repeats: int) -> List[Row]:
+    """The offline paper run: wall time [s] and real-time factor.
+
+    Args:
+        duration_s: Simulated time [s]; None: the path's duration.
+        repeats: Runs measured.
+    """
     from twmr_sim.offline.runner import run_offline
     scenario = Scenario.load(duration_s=duration_s)
     walls = [run_offline(scenario).wall_s for _ in range(repeats)]
-    return [_summary('offline run: wall time', 's', walls, simulated_s=scenario.duration_s),
-            _summary('offline run: real-time factor', 'x',
-                     [scenario.duration_s / w for w in walls])]
+    return [summary_row('offline run: wall time', 's', walls, simulated_s=scenario.duration_s),
+            summary_row('offline run: real-time factor', 'x',
+                        [scenario.duration_s / w for w in walls])]
 
 
 def bench_control_law(calls: int, repeats: int) -> List[Row]:
+    """The control law alone: µs per ``control_step``.
+
+    Args:
+        calls: Calls per repeat.
+        repeats: Repeats measured.
+    """
     from twmr_control.core.controller import ControllerState, control_step
     scenario = Scenario.load()
     config, sample = scenario.controller, scenario.trajectory.sample
@@ -72,337 +58,30 @@ def bench_control_law(calls: int, repeats: int) -> List[Row]:
             t = 0.01 * k
             control_step(state, config, t, pose.x, pose.y, pose.phi, 0.05, 0.0, *sample(t))
         values.append((time.perf_counter() - started) / calls * 1e6)
-    return [_summary('control law: control_step (KC + ISMC + computed torque)', 'µs/call',
-                     values)]
-
-
-# ------------------------------------------------------------------ ROS, one process
-
-
-def _executor(kind: str, context: Any) -> Any:
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=context)
-
-
-def bare_hop_rate(kind: str, round_trips: int) -> float:
-    """Message deliveries per second of a bare rclpy ping-pong between two nodes of one
-    process on one executor (small Float64MultiArray, reliable, depth 10)."""
-    import rclpy
-    from rclpy.clock import Clock, ClockType
-    from rclpy.context import Context
-    from std_msgs.msg import Float64MultiArray
-
-    context = Context()
-    rclpy.init(context=context)
-    try:
-        ping = rclpy.create_node('bench_ping', context=context)
-        pong = rclpy.create_node('bench_pong', context=context)
-        to_pong = ping.create_publisher(Float64MultiArray, 'bench_ping', 10)
-        to_ping = pong.create_publisher(Float64MultiArray, 'bench_pong', 10)
-        count = [0]
-
-        def on_pong(msg: Any) -> None:
-            count[0] += 1
-            if count[0] < round_trips:
-                to_pong.publish(msg)
-
-        pong.create_subscription(Float64MultiArray, 'bench_ping', to_ping.publish, 10)
-        ping.create_subscription(Float64MultiArray, 'bench_pong', on_pong, 10)
-        # Spin as the graph does: untimed waits (a timed wait builds a timer each time), woken
-        # once a second by a steady timer so that a lost message cannot hang the bench.
-        ping.create_timer(1.0, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        executor = _executor(kind, context)
-        executor.add_node(ping)
-        executor.add_node(pong)
-        deadline = time.monotonic() + 30.0
-        while (to_pong.get_subscription_count() < 1 or to_ping.get_subscription_count() < 1) \
-                and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        msg = Float64MultiArray()
-        msg.data = [0.0, 0.0]
-        started = time.perf_counter()
-        to_pong.publish(msg)
-        while count[0] < round_trips and time.perf_counter() - started < 120.0:
-            executor.spin_once()
-        elapsed = time.perf_counter() - started
-        executor.shutdown()
-        ping.destroy_node()
-        pong.destroy_node()
-        return 2 * count[0] / elapsed
-    finally:
-        rclpy.try_shutdown(context=context)
-
-
-def graph_hops_per_step(graph: Any) -> int:
-    """Message deliveries per control period in the graph: for each topic published once a
-    step, its matched subscriptions."""
-    plant, path, controller = graph.plant, graph.path, graph.controller
-    publishers = [plant._clock_pub, plant._odom_pub, plant._truth_pub, plant._joints_pub,
-                  path._reference_pub, controller._torque_pub, controller._state_pub]
-    return sum(publisher.get_subscription_count() for publisher in publishers)
-
-
-def bench_in_process(kind: str, duration_s: float, repeats: int, round_trips: int) -> List[Row]:
-    import rclpy
-    from rclpy.context import Context
-    from twmr_sim.ros.graph import InProcessGraph
-
-    scenario = Scenario.load(duration_s=duration_s)
-    rates, hops, cpu = [], [], []
-    for _ in range(repeats):
-        context = Context()
-        rclpy.init(context=context)
-        try:
-            graph = InProcessGraph(scenario, context, kind)
-            wall = graph.run()
-            rates.append(scenario.steps / wall)
-            cpu.append(graph.cpu_s / scenario.steps * 1e6)
-            hops.append(graph_hops_per_step(graph))
-            graph.close()
-        finally:
-            rclpy.try_shutdown(context=context)
-    hop_rates = [bare_hop_rate(kind, round_trips) for _ in range(repeats)]
-    hop_rate = statistics.median(hop_rates)
-    per_step = statistics.median(hops)
-    limit = hop_rate / per_step
-    label = 'SingleThreadedExecutor' if kind == 'single' else 'EventsExecutor'
-    return [
-        _summary(f'in-process lockstep ({label}): steps/s', 'steps/s', rates,
-                 cpu_us_per_step=statistics.median(cpu)),
-        _summary(f'in-process lockstep ({label}): real-time factor', 'x',
-                 [r * scenario.control_period_ns * 1e-9 for r in rates]),
-        _summary(f'bare rclpy ping-pong ({label}): message deliveries/s', 'hops/s', hop_rates),
-        _summary(f'in-process lockstep ({label}): fraction of the hop limit '
-                 f'({per_step} hops/step → {limit:.0f} steps/s)', 'ratio',
-                 [r / limit for r in rates], hops_per_step=per_step),
-    ]
-
-
-# ------------------------------------------------------------------ ROS, several processes
-
-
-def _ros_env() -> Dict[str, str]:
-    env = dict(os.environ)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='twmr-bench-log-'))
-    root = str(Path(__file__).resolve().parents[2])
-    env['PYTHONPATH'] = root + os.pathsep + env.get('PYTHONPATH', '')
-    return env
-
-
-def _spawn(module: str, *arguments: str) -> subprocess.Popen:
-    config = str(paper_config_path())
-    return subprocess.Popen([sys.executable, '-m', module, '--ros-args', '--params-file',
-                             config, *arguments], env=_ros_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-
-
-def _stop(processes: Sequence[subprocess.Popen]) -> None:
-    import signal
-    for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGINT)
-    for process in processes:
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
-
-
-def bench_cross_process(window_s: float, repeats: int) -> List[Row]:
-    """Three processes in lockstep; steps/s from the sim clock seen by a /clock listener."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
-
-    rates = []
-    for _ in range(repeats):
-        processes = [_spawn('twmr_sim.ros.plant_node'), _spawn('twmr_control.ros.path_node'),
-                     _spawn('twmr_control.ros.controller_node')]
-        context = Context()
-        rclpy.init(context=context)
-        try:
-            node = rclpy.create_node('bench_clock_listener', context=context)
-            latest = [0]
-            node.create_subscription(
-                Clock, '/clock', lambda m: latest.__setitem__(
-                    0, m.clock.sec * 1_000_000_000 + m.clock.nanosec),
-                QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-            executor = _executor('single', context)
-            executor.add_node(node)
-            deadline = time.monotonic() + 60.0
-            while latest[0] < 1_000_000_000 and time.monotonic() < deadline:  # warm up 1 s
-                executor.spin_once(timeout_sec=0.1)
-            start_ns, started = latest[0], time.perf_counter()
-            while time.perf_counter() - started < window_s:
-                executor.spin_once(timeout_sec=0.1)
-            if latest[0] > start_ns:
-                rates.append((latest[0] - start_ns) / 1e7 / (time.perf_counter() - started))
-            executor.shutdown()
-            node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=context)
-            _stop(processes)
-    if not rates:
-        return [{'name': 'cross-process lockstep: steps/s', 'unit': 'steps/s',
-                 'error': 'the three processes did not start stepping within 60 s'}]
-    return [_summary('cross-process lockstep (3 processes): steps/s', 'steps/s', rates),
-            _summary('cross-process lockstep (3 processes): real-time factor', 'x',
-                     [r * 0.01 for r in rates])]
-
-
-def bench_latency(samples: int) -> List[Row]:
-    """Odometry → torque round trip: this process plays a robot driver (publishes odom and
-    the reference at 100 Hz on wall time); ``controller_node`` runs in its own process. The
-    reply is recognised by the stamp in ``~/state``, published right after the torque."""
-    import rclpy
-    from nav_msgs.msg import Odometry
-    from rclpy.clock import Clock, ClockType
-    from rclpy.context import Context
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray
-    from twmr_control.ros.conversions import fill_odometry
-
-    process = _spawn('twmr_control.ros.controller_node', '-p', 'use_sim_time:=false')
-    context = Context()
-    rclpy.init(context=context)
-    try:
-        node = rclpy.create_node('bench_driver', context=context)
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        odom_pub = node.create_publisher(Odometry, 'odom', reliable)
-        reference_pub = node.create_publisher(Odometry, 'reference', latched)
-        sent: Dict[int, float] = {}
-        latencies: List[float] = []
-
-        def on_state(msg: Any) -> None:  # ~/state follows each torque and carries the stamp
-            stamp = round(msg.data[0] * 1e9)
-            if stamp in sent:
-                latencies.append(time.perf_counter() - sent.pop(stamp))
-
-        node.create_subscription(Float64MultiArray, 'controller_node/state', on_state,
-                                 reliable)
-        executor = _executor('single', context)
-        executor.add_node(node)
-        deadline = time.monotonic() + 60.0
-        while (odom_pub.get_subscription_count() < 1 or reference_pub.get_subscription_count()
-               < 1 or node.count_publishers('controller_node/state') < 1) \
-                and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        scenario = Scenario.load()
-        sample = scenario.trajectory.sample
-        pose = scenario.plant.initial_pose
-        odom, reference = Odometry(), Odometry()
-        step = [0]
-
-        def publish() -> None:  # a 100 Hz driver, on a steady timer
-            k = step[0]
-            step[0] += 1
-            t_ns = 1_000_000_000 + k * 10_000_000  # small stamps: exact as float seconds
-            fill_odometry(reference, t_ns, *sample(k * 0.01))
-            reference_pub.publish(reference)
-            fill_odometry(odom, t_ns, pose.x, pose.y, pose.phi, 0.0, 0.0)
-            sent[t_ns] = time.perf_counter()
-            odom_pub.publish(odom)
-
-        node.create_timer(0.01, publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        deadline = time.monotonic() + 0.05 * (samples + 20) + 30.0
-        while len(latencies) < samples + 20 and time.monotonic() < deadline:
-            executor.spin_once()
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
-        _stop([process])
-    latencies = sorted(latencies[20:])  # the first ones include discovery
-    if not latencies:
-        return [{'name': 'odometry → torque latency', 'unit': 'ms',
-                 'error': 'controller_node did not answer'}]
-    p = lambda q: 1e3 * latencies[min(len(latencies) - 1, int(q * len(latencies)))]  # noqa
-    return [{'name': 'odometry → torque latency across processes', 'unit': 'ms',
-             'median': p(0.5), 'p99': p(0.99), 'min': 1e3 * latencies[0],
-             'max': 1e3 * latencies[-1], 'repeats': len(latencies)}]
-
-
-def bench_recorder(messages: int, repeats: int) -> List[Row]:
-    """Small messages (Float64MultiArray of 2) published in bursts of 200 and recorded by a
-    ``RecorderNode`` on the same executor; messages/s of the whole, counted only when none
-    was lost."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray
-    from twmr_sim.bag.recorder_node import RecorderNode
-
-    rates, lost = [], []
-    for _ in range(repeats):
-        context = Context()
-        rclpy.init(context=context)
-        folder = Path(tempfile.mkdtemp(prefix='twmr-bench-bag-'))
-        try:
-            node = rclpy.create_node('bench_talker', context=context)
-            publisher = node.create_publisher(Float64MultiArray, 'bench_recorder', QoSProfile(
-                depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-            recorder = RecorderNode(['bench_recorder'], output=folder / 'bag', context=context,
-                                    qos_event_warnings=False)
-            executor = _executor('single', context)
-            executor.add_node(node)
-            executor.add_node(recorder)
-            recorder.wait_until_ready(executor, timeout_sec=30.0)
-            while publisher.get_subscription_count() < 1:
-                executor.spin_once(timeout_sec=0.05)
-            topic = recorder.resolve_topic_name('bench_recorder')
-            msg = Float64MultiArray()
-            msg.data = [1.0, 2.0]
-            started = time.perf_counter()
-            for burst in range(0, messages, 200):
-                for _ in range(min(200, messages - burst)):
-                    publisher.publish(msg)
-                target = burst + min(200, messages - burst)
-                deadline = time.monotonic() + 10.0
-                while recorder.received_counts().get(topic, 0) < target \
-                        and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.01)
-            elapsed = time.perf_counter() - started
-            received = recorder.received_counts().get(topic, 0)
-            lost.append(messages - received)
-            if received == messages:
-                rates.append(messages / elapsed)
-            executor.shutdown()
-            recorder.destroy_node()
-            node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=context)
-            shutil.rmtree(folder, ignore_errors=True)
-    if not rates:
-        return [{'name': 'recorder: small messages/s, zero loss (one process)', 'unit': 'msg/s',
-                 'error': f'messages were lost in every repeat ({lost})'}]
-    return [_summary('recorder: small messages/s, zero loss (one process)', 'msg/s', rates,
-                     lost=lost)]
+    return [summary_row('control law: control_step (KC + ISMC + computed torque)', 'µs/call',
+                        values)]
 
 
 def bench_batch(variants: int, duration_s: Optional[float], repeats: int) -> List[Row]:
-    """``twmr sweep config/sweeps/robustness.yaml`` on the default workers."""
+    """The batch engine: ``twmr sweep config/sweeps/robustness.yaml`` on the default workers.
+
+    Args:
+        variants: Variants of the sweep.
+        duration_s: Simulated time of each [s]; None: the path's duration.
+        repeats: Sweeps measured.
+    """
     from twmr_sim.sweep import bench_sweep
     runs = [bench_sweep(variants, duration_s) for _ in range(repeats)]
     first = runs[0]
     label = (f"{first['variants']} variants × {first['duration_s']:g} s, "
              f"{first['workers']} workers, plant kernel {first['plant_kernel']}")
-    return [_summary(f'batch sweep ({label}): variants/s', 'variants/s',
-                     [r['variants_per_s'] for r in runs]),
-            _summary(f'batch sweep ({label}): wall time', 's', [r['wall_s'] for r in runs],
-                     cpu_s=statistics.median(r['cpu_s'] for r in runs))]
+    return [summary_row(f'batch sweep ({label}): variants/s', 'variants/s',
+                        [r['variants_per_s'] for r in runs]),
+            summary_row(f'batch sweep ({label}): wall time', 's', [r['wall_s'] for r in runs],
+                        cpu_s=statistics.median(r['cpu_s'] for r in runs))]
 
 
-# ------------------------------------------------------------------ table
-
-
+# name → f(quick) → rows; ``--quick`` shortens every measurement (a smoke test)
 BENCHES: Dict[str, Callable[[bool], List[Row]]] = {
     'offline': lambda quick: bench_offline(20.0 if quick else None, 2 if quick else 5),
     'control_law': lambda quick: bench_control_law(2000 if quick else 20000, 3 if quick else 5),
@@ -420,6 +99,15 @@ BENCHES: Dict[str, Callable[[bool], List[Row]]] = {
 
 
 def run_benches(quick: bool, only: Optional[Sequence[str]] = None) -> Dict[str, Any]:
+    """Run the benches, printing each name to stderr as it starts.
+
+    Args:
+        quick: Short runs (``--quick``).
+        only: Names of ``BENCHES`` to run; None: all.
+
+    Returns:
+        ``{'machine', 'quick', 'time', 'rows'}``, each row with its bench's name.
+    """
     rows: List[Row] = []
     for name, bench in BENCHES.items():
         if only and name not in only:
@@ -430,35 +118,3 @@ def run_benches(quick: bool, only: Optional[Sequence[str]] = None) -> Dict[str, 
     return {'machine': {'cpus': os.cpu_count(), 'python': platform.python_version(),
                         'platform': platform.platform(), 'processor': platform.processor()},
             'quick': quick, 'time': time.strftime('%Y-%m-%dT%H:%M:%S%z'), 'rows': rows}
-
-
-def format_table(result: Dict[str, Any]) -> str:
-    lines = [f"{'measurement':<78} {'median':>12} {'min':>12} {'max':>12}  unit"]
-    for row in result['rows']:
-        if 'error' in row:
-            lines.append(f"{row['name']:<78} {'failed: ' + row['error']}")
-            continue
-        extra = f" (p99 {row['p99']:.3g})" if 'p99' in row else ''
-        lines.append(f"{row['name']:<78} {row['median']:>12.4g} {row['min']:>12.4g} "
-                     f"{row['max']:>12.4g}  {row['unit']}{extra}")
-    return '\n'.join(lines)
-
-
-def handle_bench(args: argparse.Namespace) -> int:
-    result = run_benches(args.quick, args.only)
-    print(format_table(result))
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=2) + '\n')
-        print(f'written to {args.out}')
-    return 0
-
-
-def register(subparsers: Any) -> None:
-    parser = subparsers.add_parser('bench', help='measure every speed figure side by side',
-                                   description=__doc__.split('\n\n')[0])
-    parser.add_argument('--quick', action='store_true', help='short runs (a smoke test)')
-    parser.add_argument('--out', type=Path, default=None, metavar='FILE.json')
-    parser.add_argument('--only', nargs='+', choices=sorted(BENCHES), default=None,
-                        help='run only these rows')
-    parser.set_defaults(handler=handle_bench)

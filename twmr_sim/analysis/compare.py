@@ -2,26 +2,20 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``twmr compare``: every scenario under every control law, offline, side by side.
 
-Each cell of the matrix is one offline run of ``config/scenarios/SCENARIO.yaml`` (layered
-over config/paper.yaml) with ``controller_node.law=LAW`` on top, so the laws share the
-kinematic controller, the computed-torque structure and the gains (controller.py): a
-difference between cells is the switching and integral terms, nothing else. Metrics are
-those of ``metrics.json``, on the true state.
-
-Outputs (written atomically into ``--out``): ``comparison.json`` (one entry per cell: the
-metrics plus ``scenario`` and ``law``), ``comparison.md`` (a table) and ``comparison.png``
-(error RMS and torque total variation per scenario and law).
+Each cell is one offline run of ``config/scenarios/SCENARIO.yaml`` (over config/paper.yaml)
+with ``controller_node.law=LAW`` on top; its metrics are those of ``metrics.json``, on the
+true state. Outputs: ``comparison.json`` (one entry per cell: the metrics plus ``scenario``
+and ``law``), ``comparison.md`` (a table) and ``comparison.png`` (error RMS and torque total
+variation per scenario and law).
 """
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from twmr_control.core.controller import LAWS
 from twmr_control.core.errors import ParameterError
-from twmr_sim.offline.outputs import default_run_dir, staged_output
+from twmr_sim.offline.outputs import staged_output
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import available_scenarios, Scenario
 
@@ -35,7 +29,19 @@ def scenario_label(name_or_file: str) -> str:
 
 
 def parse_list(text: Optional[str], allowed: Sequence[str], option: str) -> List[str]:
-    """``a,b,c`` → ['a', 'b', 'c'] (None → all ``allowed``); unknown names are an error."""
+    """The names of a comma-separated option.
+
+    Args:
+        text: ``a,b,c``; None: all of ``allowed``.
+        allowed: The names it may hold.
+        option: The option's name, for the error.
+
+    Returns:
+        ``['a', 'b', 'c']``, in the order given.
+
+    Raises:
+        ParameterError: ``text`` holds no name, or one not in ``allowed``.
+    """
     if text is None:
         return list(allowed)
     names = [name.strip() for name in text.split(',') if name.strip()]
@@ -44,13 +50,40 @@ def parse_list(text: Optional[str], allowed: Sequence[str], option: str) -> List
     unknown = [name for name in names if name not in allowed]
     if unknown:
         raise ParameterError(f'{option}: unknown {", ".join(unknown)}; expected some of '
-                             f'{", ".join(allowed)}')
+                             f'{", ".join(allowed)}, got {text!r}')
     return names
+
+
+def parse_scenarios(text: Optional[str]) -> List[str]:
+    """The scenarios of ``--scenarios``.
+
+    Args:
+        text: ``a,b,c`` of NAMEs or files; None: every scenario of ``config/scenarios``,
+            ``nominal`` first (the row every other is read against).
+
+    Returns:
+        The scenario NAMEs or files.
+
+    Raises:
+        ParameterError: ``text`` holds no name.
+    """
+    if text is None:
+        return sorted(available_scenarios(), key=lambda name: (name != 'nominal', name))
+    scenarios = [name.strip() for name in text.split(',') if name.strip()]
+    if not scenarios:
+        raise ParameterError(f'--scenarios: expected a comma-separated list of scenario '
+                             f'names, got {text!r}')
+    return scenarios
 
 
 def load_matrix(scenarios: Sequence[str], laws: Sequence[str],
                 duration_s: Optional[float] = None) -> List[Tuple[str, str, Scenario]]:
     """Build (and so validate) every cell's Scenario before anything runs.
+
+    Args:
+        scenarios: Scenario NAMEs (config/scenarios) or files.
+        laws: Names from ``controller.LAWS``.
+        duration_s: Simulated time of every run [s] (default: the path's duration).
 
     Returns:
         ``[(scenario_name, law, Scenario), …]`` in table order (scenario-major).
@@ -69,10 +102,10 @@ def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
     Every cell's parameters are checked (``load_matrix``) before the first run starts.
 
     Args:
-        scenarios: scenario NAMEs (config/scenarios) or files.
-        laws: names from ``controller.LAWS``.
-        duration_s: simulated time of every run [s] (default: the path's duration).
-        progress: called with each finished cell.
+        scenarios: Scenario NAMEs (config/scenarios) or files.
+        laws: Names from ``controller.LAWS``.
+        duration_s: Simulated time of every run [s] (default: the path's duration).
+        progress: Called with each finished cell.
 
     Returns:
         ``[{'scenario': …, 'law': …, **metrics}, …]``, metrics as in metrics.json.
@@ -86,11 +119,16 @@ def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
     return cells
 
 
-def _fmt(value: Optional[float], spec: Optional[str] = None) -> str:
-    """One table entry; None (no value) is ``—``.
+def format_value(value: Optional[float], spec: Optional[str] = None) -> str:
+    """One table entry.
 
-    With ``spec``, ``format(value, spec)``; otherwise 3 significant digits without exponent
-    over 0.01…10⁵ (whole numbers from 100 on) and an exponent outside.
+    Args:
+        value: The number; None (no value) is ``—``.
+        spec: A ``format`` spec; None: 3 significant digits without exponent over
+            0.01…10⁵ (whole numbers from 100 on) and an exponent outside.
+
+    Returns:
+        The text of the entry.
     """
     if value is None:
         return '—'
@@ -105,7 +143,8 @@ def _fmt(value: Optional[float], spec: Optional[str] = None) -> str:
 
 
 def _pair(values: Sequence[Optional[float]], spec: Optional[str] = None) -> str:
-    return ' / '.join(_fmt(value, spec) for value in values)
+    """The entries of the two wheels, ``right / left``."""
+    return ' / '.join(format_value(value, spec) for value in values)
 
 
 MARKDOWN_COLUMNS = ('scenario', 'law', 'settling 1 cm/1° [s]', 'error RMS [mm]',
@@ -129,15 +168,16 @@ def comparison_markdown(cells: Sequence[Cell], command: str = '') -> str:
                   len(MARKDOWN_COLUMNS))) + '|']
     for cell in cells:
         row = (cell['scenario'], cell['law'],
-               _fmt(cell['settling_time_s']['1cm_1deg'], '.2f'),
-               _fmt(cell['error_rms_mm']), _fmt(cell['error_max_mm']),
-               _fmt(cell['v_std_mm_s']),
+               format_value(cell['settling_time_s']['1cm_1deg'], '.2f'),
+               format_value(cell['error_rms_mm']), format_value(cell['error_max_mm']),
+               format_value(cell['v_std_mm_s']),
                _pair(cell['torque_peak_nm'], '.1f'), _pair(cell['torque_tv_nm_s']))
         lines.append('| ' + ' | '.join(row) + ' |')
     return '\n'.join(lines) + '\n'
 
 
 def _mean_or_nan(values: Sequence[Optional[float]]) -> float:
+    """The mean of the values that are not None; NaN when none is."""
     finite = [value for value in values if value is not None]
     return sum(finite) / len(finite) if finite else float('nan')
 
@@ -187,48 +227,3 @@ def write_comparison(out: Path, cells: Sequence[Cell], command: str = '') -> Non
         (staging / 'comparison.json').write_text(json.dumps(list(cells), indent=2) + '\n')
         (staging / 'comparison.md').write_text(comparison_markdown(cells, command))
         plot_comparison(cells, staging / 'comparison.png')
-
-
-def handle_compare(args: argparse.Namespace) -> int:
-    """``twmr compare``: check every cell, run the matrix, write the three files."""
-    if args.scenarios is None:  # nominal first: the row every other is read against
-        scenarios = sorted(available_scenarios(), key=lambda name: (name != 'nominal', name))
-    else:
-        scenarios = [name.strip() for name in args.scenarios.split(',') if name.strip()]
-    if not scenarios:
-        raise ParameterError(f'--scenarios: expected a comma-separated list of scenario '
-                             f'names, got {args.scenarios!r}')
-    laws = parse_list(args.laws, LAWS, '--laws')
-    out = args.out or default_run_dir('compare')
-    command = 'twmr compare' + ''.join(
-        f' --{name} {value}' for name, value in (('scenarios', args.scenarios),
-                                                ('laws', args.laws),
-                                                ('duration', args.duration))
-        if value is not None)
-
-    def report(cell: Cell) -> None:
-        print(f"{cell['scenario']:>26} × {cell['law']:<26} error RMS "
-              f"{_fmt(cell['error_rms_mm'])} mm, {_fmt(cell['wall_s'], '.1f')} s wall",
-              flush=True)
-
-    cells = run_matrix(scenarios, laws, args.duration, progress=report)
-    write_comparison(out, cells, command)
-    print(f'outputs in {out}/')
-    return 0
-
-
-def register(subparsers: Any) -> None:
-    """Add ``twmr compare`` to the command line (twmr_sim.cli)."""
-    parser = subparsers.add_parser(
-        'compare', help='run scenarios × control laws offline and tabulate their metrics',
-        description='Run every scenario (config/scenarios) under every control law offline '
-                    'and write comparison.json, comparison.md and comparison.png.')
-    parser.add_argument('--scenarios', default=None, metavar='A,B,…',
-                        help='scenario names or files (default: all in config/scenarios)')
-    parser.add_argument('--laws', default=None, metavar='LAW,…',
-                        help=f'control laws (default: all: {",".join(LAWS)})')
-    parser.add_argument('--duration', type=float, default=None, metavar='S',
-                        help="simulated time of each run [s] (default: the path's duration)")
-    parser.add_argument('--out', type=Path, default=None, metavar='DIR',
-                        help='output folder (default: runs/<time>-compare)')
-    parser.set_defaults(handler=handle_compare)

@@ -20,9 +20,9 @@ COMMAND_MODULES = (
     'twmr_sim.cli.run',
     'twmr_sim.cli.bag',
     'twmr_sim.cli.report',
-    'twmr_sim.analysis.compare',
+    'twmr_sim.cli.compare',
     'twmr_sim.sweep',
-    'twmr_sim.analysis.bench',
+    'twmr_sim.cli.bench',
 )
 
 

@@ -1,0 +1,58 @@
+# Copyright 2026 twmr developers
+# Licensed under the Apache License, Version 2.0 (see LICENSE).
+"""``twmr compare``: the command line of ``twmr_sim.analysis.compare``."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from twmr_control.core.controller import LAWS
+from twmr_sim.analysis.compare import (
+    Cell,
+    format_value,
+    parse_list,
+    parse_scenarios,
+    run_matrix,
+    write_comparison,
+)
+from twmr_sim.offline.outputs import default_run_dir
+
+
+def handle_compare(args: argparse.Namespace) -> int:
+    """``twmr compare``: check every cell, run the matrix, write the three files."""
+    scenarios = parse_scenarios(args.scenarios)
+    laws = parse_list(args.laws, LAWS, '--laws')
+    out = args.out or default_run_dir('compare')
+    command = 'twmr compare' + ''.join(
+        f' --{name} {value}' for name, value in (('scenarios', args.scenarios),
+                                                ('laws', args.laws),
+                                                ('duration', args.duration))
+        if value is not None)
+
+    def report(cell: Cell) -> None:
+        print(f"{cell['scenario']:>26} × {cell['law']:<26} error RMS "
+              f"{format_value(cell['error_rms_mm'])} mm, "
+              f"{format_value(cell['wall_s'], '.1f')} s wall", flush=True)
+
+    cells = run_matrix(scenarios, laws, args.duration, progress=report)
+    write_comparison(out, cells, command)
+    print(f'outputs in {out}/')
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add ``twmr compare`` to the command line."""
+    parser = subparsers.add_parser(
+        'compare', help='run scenarios × control laws offline and tabulate their metrics',
+        description='Run every scenario (config/scenarios) under every control law offline '
+                    'and write comparison.json, comparison.md and comparison.png.')
+    parser.add_argument('--scenarios', default=None, metavar='A,B,…',
+                        help='scenario names or files (default: all in config/scenarios)')
+    parser.add_argument('--laws', default=None, metavar='LAW,…',
+                        help=f'control laws (default: all: {",".join(LAWS)})')
+    parser.add_argument('--duration', type=float, default=None, metavar='S',
+                        help="simulated time of each run [s] (default: the path's duration)")
+    parser.add_argument('--out', type=Path, default=None, metavar='DIR',
+                        help='output folder (default: runs/<time>-compare)')
+    parser.set_defaults(handler=handle_compare)
