@@ -192,10 +192,13 @@ def bench_cross_process(window_s: float, repeats: int) -> List[Row]:
         rclpy.init(context=context)
         try:
             node = rclpy.create_node('bench_clock_listener', context=context)
-            latest = [0]
+            latest = [0]  # the sim clock [ns]
+
+            def on_clock(msg: Any) -> None:
+                latest[0] = msg.clock.sec * NS_PER_S + msg.clock.nanosec
+
             node.create_subscription(
-                Clock, '/clock', lambda m: latest.__setitem__(
-                    0, m.clock.sec * NS_PER_S + m.clock.nanosec),
+                Clock, '/clock', on_clock,
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
             executor = _executor('single', context)
             executor.add_node(node)

@@ -203,7 +203,7 @@ def _follow_state(steps: List[StateStep], measured: Dict[int, Values],
         values = measured.get(t_ns)
         if values is None:  # the recorder missed its odometry: the same
             known = False
-        if not known:
+        if not known or values is None:
             continue
         out = control_step(state, config, t_ns * 1e-9, *values, *used)
         torque = (out.tau_r, out.tau_l)

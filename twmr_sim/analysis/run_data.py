@@ -24,7 +24,7 @@ from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
 
 STATE_TOPIC = 'controller_node/state'
 
-Values = Tuple[float, ...]
+Values = Tuple[float, float, float, float, float]  # x, y, φ, v, ω of an Odometry message
 
 
 def bag_path(path: Path) -> Path:
@@ -48,8 +48,8 @@ def topic_name(namespace: str, name: str) -> str:
 def odometry_values(msg: Any) -> Tuple[int, Values]:
     """The stamp [ns] and (x [m], y [m], φ [rad], v [m/s], ω [rad/s]) of a nav_msgs/Odometry."""
     from twmr_control.ros.conversions import read_odometry  # rclpy message helpers
-    t_ns, *values = read_odometry(msg)
-    return t_ns, tuple(values)
+    t_ns, x, y, phi, v, omega = read_odometry(msg)
+    return t_ns, (x, y, phi, v, omega)
 
 
 def state_row(msg: Any) -> Dict[str, float]:
@@ -67,7 +67,7 @@ def state_stamp_ns(row: Dict[str, float]) -> int:
     """
     if 'stamp_sec' in row:
         return int(row['stamp_sec']) * NS_PER_S + int(row['stamp_nanosec'])
-    return round(row['t'] * 1e9)
+    return round(row['t'] * NS_PER_S)
 
 
 def torques_by_receive_time(stamps: List[int], torques: List[Tuple[int, Tuple[float, float]]]
