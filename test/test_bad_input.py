@@ -13,10 +13,10 @@ import re
 import numpy as np
 import pytest
 
-from twmr_sim.cli import main as cli
 from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_control.core.parameters import apply_overrides, read_parameter_file
 from twmr_control.core.robot import RobotParameters
+from twmr_sim.cli import main as cli
 from twmr_sim.offline.scenario import Scenario
 
 TABLE_1 = dict(b=0.39, r=0.16, d=0.45, l=1.2, m_c=32.67, m_w=2.75, I_c=17.85, I_w=0.0135,

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from twmr_sim.cli import main as cli
-from twmr_sim.analysis.compare import comparison_markdown, MARKDOWN_COLUMNS, parse_list
 from twmr_control.core.errors import ParameterError
+from twmr_sim.analysis.compare import comparison_markdown, MARKDOWN_COLUMNS, parse_list
+from twmr_sim.cli import main as cli
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
 

@@ -19,17 +19,16 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import shut_down, spin_for, spin_until, state_of
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from twmr_control.ros.controller_node import ControllerNode
-from twmr_control.core.tracking import tracking_error
-from twmr_sim.bag.recorder_node import RecorderNode
 from twmr_control.core.parameters import load_parameters
-from twmr_sim.analysis.replay import replay
+from twmr_control.core.tracking import tracking_error
+from twmr_control.ros.controller_node import ControllerNode
 from twmr_control.ros.conversions import fill_odometry
-
-from ros_helpers import shut_down, spin_for, spin_until, state_of
+from twmr_sim.analysis.replay import replay
+from twmr_sim.bag.recorder_node import RecorderNode
 
 QUIET_S = 0.3  # after draining: nothing more may arrive in this time
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -136,7 +135,8 @@ def graph_factory(ros_context):
 
 def test_jittered_late_odometry_on_wall_time_is_answered_once_each(graph_factory):
     """Wall time, ``reference_sync: auto`` → extrapolate: every odometry message gets exactly
-    one torque, computed against the reference carried forward (or back) to its stamp."""
+    one torque, computed against the reference carried forward (or back) to its stamp.
+    """
     origin_ns = time.time_ns()
 
     def latch_first_reference(driver: Driver) -> None:
@@ -221,7 +221,8 @@ def test_a_recorded_wall_time_run_replays_bit_for_bit(graph_factory, ros_context
     """Wall-clock stamps (~1.8e9 s: a float t in ~/state is off by up to ~240 ns there) and
     odometry in the bag that the controller never computed (a late message with an old
     stamp and other values): the replay follows ~/state's exact stamps and the reference
-    each step used, and reproduces every torque."""
+    each step used, and reproduces every torque.
+    """
     origin_ns = time.time_ns()
     graph = graph_factory(controller_kwargs=dict(
         parameter_overrides=[Parameter('odom_timeout_s', value=30.0)]))

@@ -14,16 +14,23 @@ import math
 import numpy as np
 import pytest
 
-from twmr_control.core.controller import control_step, ControllerConfig, ControllerState, Gains
-from twmr_control.core.tracking import tracking_error_rate
 from twmr_control.core.array_math import NUMPY, SCALAR
-from twmr_sim.plant.disturbance import Disturbance
+from twmr_control.core.controller import (
+    control_step,
+    ControllerConfig,
+    ControllerState,
+    Gains,
+    Measurement,
+)
 from twmr_control.core.dynamics import coriolis_matrix, inertia_matrix, wheel_map
+from twmr_control.core.pose import Pose2D
+from twmr_control.core.robot import RobotParameters
+from twmr_control.core.tracking import tracking_error_rate
+from twmr_control.core.trajectory import ReferencePoint
+from twmr_sim.plant.disturbance import Disturbance
 from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
 from twmr_sim.plant.integrator import integrate_hold
 from twmr_sim.plant.simulator import Plant, PlantConfig
-from twmr_control.core.pose import Pose2D
-from twmr_control.core.robot import RobotParameters
 
 TABLE_1 = dict(b=0.39, r=0.16, d=0.45, l=1.2, m_c=32.67, m_w=2.75, I_c=17.85, I_w=0.0135,
                I_m=0.0068)
@@ -136,8 +143,8 @@ def test_perfect_model_gives_eq_11(seed):
     rng = np.random.default_rng(1000 + seed)
     robot, gains, (x, y, phi, v, omega), (x_r, y_r, phi_r, v_r, omega_r), f = random_case(rng)
     config = ControllerConfig(gains=gains, model=robot, law='ismc')
-    out = control_step(ControllerState(), config, 0.0, x, y, phi, v, omega,
-                       x_r, y_r, phi_r, v_r, omega_r)
+    out = control_step(ControllerState(), config, 0.0, Measurement(x, y, phi, v, omega),
+                       ReferencePoint(x_r, y_r, phi_r, v_r, omega_r))
 
     # Eq. 13, 18 and the chain rule through Eq. 14 (NOTES §2-3), written out here.
     e1 = math.cos(phi) * (x_r - x) + math.sin(phi) * (y_r - y)
@@ -193,8 +200,8 @@ def test_lyapunov_derivative_eq_19(seed):
     x, y, phi = rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0), rng.uniform(-3.0, 3.0)
     x_r = x + math.cos(phi) * e1 - math.sin(phi) * e2
     y_r = y + math.sin(phi) * e1 + math.cos(phi) * e2
-    out = control_step(ControllerState(), config, 0.0, x, y, phi, 0.0, 0.0,
-                       x_r, y_r, phi + e3, v_r, omega_r)
+    out = control_step(ControllerState(), config, 0.0, Measurement(x, y, phi, 0.0, 0.0),
+                       ReferencePoint(x_r, y_r, phi + e3, v_r, omega_r))
     np.testing.assert_allclose([out.e1, out.e2, out.e3], [e1, e2, e3], rtol=1e-9, atol=1e-12)
     de1, de2, de3 = tracking_error_rate(e1, e2, e3, out.v_d, out.omega_d, v_r, omega_r)
     v1_dot = e1 * de1 + e2 * de2 + math.sin(e3) * de3 / c2
@@ -277,7 +284,8 @@ def test_integrate_hold_numpy_batch_matches_scalar_calls(robot, disturbance):
 
 class BatchRobot:
     """RobotParameters' fields with array values (RobotParameters validates scalars only);
-    ``mass`` and ``inertia`` are RobotParameters' own formulas."""
+    ``mass`` and ``inertia`` are RobotParameters' own formulas.
+    """
 
     mass = property(RobotParameters.mass.fget)
     inertia = property(RobotParameters.inertia.fget)
@@ -288,7 +296,8 @@ class BatchRobot:
 
 def test_integrate_hold_batch_of_robots():
     """Coefficients built from array-valued parameters serve a batch of different robots
-    (the dynamics module's promise: operators only)."""
+    (the dynamics module's promise: operators only).
+    """
     m_c = np.array([20.0, 32.67, 45.0])
     c = PlantCoefficients.from_robot(BatchRobot(**{**TABLE_1, 'm_c': m_c}))
     batch = np.array(integrate_hold(tuple(np.full(3, s) for s in START), 10.0, 4.0, 0.0, 1e-3,

@@ -16,14 +16,14 @@ import sys
 import numpy as np
 import pytest
 
-from twmr_sim.batch import kernels
-from twmr_sim.plant import integrator
 from twmr_control.core.array_math import NUMPY, SCALAR
+from twmr_control.core.robot import RobotParameters
+from twmr_sim.batch import kernels
 from twmr_sim.batch.plant import plant_hold
+from twmr_sim.plant import integrator
 from twmr_sim.plant.disturbance import Disturbance, KINDS
 from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
 from twmr_sim.plant.integrator import integrate_hold
-from twmr_control.core.robot import RobotParameters
 
 LANES = 12
 HOLDS = 6          # control periods of 10 RK4 steps of 1 ms
@@ -34,7 +34,8 @@ TABLE_1 = dict(b=0.39, r=0.16, d=0.45, l=1.2, m_c=32.67, m_w=2.75, I_c=17.85, I_
 
 def random_lanes(kind: str, friction: float, seed: int = 5):
     """Per-lane states, torques, plants and disturbances of ``kind``, with magnitudes of the
-    paper's robot; step times fall inside the simulated window so the step switches on."""
+    paper's robot; step times fall inside the simulated window so the step switches on.
+    """
     rng = np.random.default_rng(seed)
     t0 = 37.0
     states = np.stack([rng.uniform(-2.0, 2.0, LANES), rng.uniform(-2.0, 2.0, LANES),
@@ -151,7 +152,8 @@ def textbook_rk4(state, tau_r, tau_l, t0, step, substeps, c, disturbance):
 @pytest.mark.parametrize('kind', KINDS)
 def test_rk4_hold_disturbance_is_disturbance_at(kind):
     """rk4_hold evaluates f(t) its own way (a rotated sinusoid, integer kind codes); it is
-    still Disturbance.at at the RK4 stage times, over a hold long enough to see it."""
+    still Disturbance.at at the RK4 stage times, over a hold long enough to see it.
+    """
     t0, states, _, plants, disturbances = random_lanes(kind, 0.3, seed=13)
     for lane in range(3):
         state = tuple(float(value) for value in states[:, lane])
@@ -187,8 +189,9 @@ def test_twmr_numba_0_disables_the_kernel(fresh_loader, monkeypatch):
 
 
 def test_cache_is_named_after_plant_source(compiled):
-    """numba does not see edits of integrator.py in the lane loop's cache (kernels.py docstring):
-    the cache entry's name carries a digest of integrator.py."""
+    """Numba does not see edits of integrator.py in the lane loop's cache (kernels.py docstring):
+    the cache entry's name carries a digest of integrator.py.
+    """
     digest = kernels._source_digest(integrator.__file__)
     assert digest and compiled.py_func.__qualname__ == f'hold_lanes_{digest}'
     assert kernels._source_digest('/nonexistent/plant.py') is None

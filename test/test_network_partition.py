@@ -57,23 +57,23 @@ from typing import Any, Callable, Dict, Iterator, List, Optional, Sequence, Tupl
 from mcap.exceptions import EndOfFile
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
+from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, Side, VethPair
 import numpy as np
 import pytest
 
-from netns import NamespacedProcess, netns_unavailable, remove_stale, ros_env, Side, VethPair
 from twmr_control.core.controller import CONTROLLER_SCHEMA
-from twmr_control.ros.controller_node import STATE_FIELDS
+from twmr_control.core.dynamics import inertia_matrix
+from twmr_control.core.parameters import load_parameters
 from twmr_control.core.tracking import tracking_error
+from twmr_control.ros.controller_node import STATE_FIELDS
+from twmr_control.ros.conversions import read_odometry, stamp_to_ns
+from twmr_sim.analysis.replay import replay
 from twmr_sim.bag.mcap_reader import MCAP_MAGIC
 from twmr_sim.bag.message_types import deserialize, normalize_type_name
 from twmr_sim.bag.reader import BagReader
-from twmr_control.core.dynamics import inertia_matrix
-from twmr_control.ros.conversions import read_odometry, stamp_to_ns
-from twmr_control.core.parameters import load_parameters
-from twmr_sim.plant.parameters import PLANT_SCHEMA
-from twmr_sim.analysis.replay import replay
 from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
+from twmr_sim.plant.parameters import PLANT_SCHEMA
 
 TAG = 'part'
 PAPER = ['--params-file', 'config/paper.yaml']
@@ -233,7 +233,8 @@ class Graph:
 
     def wait_for(self, what: str, check: Callable[[], Optional[str]], timeout_s: float) -> None:
         """Poll the bags and ``check`` (None: done, else what it sees) every POLL_S, up to
-        ``timeout_s``; fails naming ``what`` and the last thing seen."""
+        ``timeout_s``; fails naming ``what`` and the last thing seen.
+        """
         deadline = time.monotonic() + timeout_s
         while True:
             self.p_tail.poll()
@@ -249,7 +250,8 @@ class Graph:
     def wait_until_idle(self, processes: Sequence[NamespacedProcess]) -> None:
         """Until each of ``processes`` is past its start-up (imports, node set-up, discovery)
         and uses less than IDLE_CPU of a core: the start-up of five Python processes on two
-        cores otherwise delays the first control periods by tenths of a second."""
+        cores otherwise delays the first control periods by tenths of a second.
+        """
         previous = {p.name: p.cpu_seconds() for p in processes}
         since = [time.monotonic()]
 
@@ -467,7 +469,8 @@ def slow_time_constant_s() -> float:
 
 def recovery_bound_s(cross_track_m: float) -> float:
     """Time after the restore [s] by which the error is under TRACKED_M, given the largest
-    |e2| [m] seen in the second after FAST_S (module constants)."""
+    |e2| [m] seen in the second after FAST_S (module constants).
+    """
     e_folds = math.log(max(cross_track_m / TRACKED_M, 1.0))
     return FAST_S + SLOW_MARGIN * slow_time_constant_s() * e_folds + SLOW_GRACE_S
 
@@ -586,7 +589,8 @@ class DiscoveryFailure(AssertionError):
 def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
     """``partition_runs(action)``: the run with that timeout action, made on first use in
     namespaces of its own (removed right after it, also on failure) and shared by the tests.
-    Skips only when network namespaces cannot be made here."""
+    Skips only when network namespaces cannot be made here.
+    """
     reason = netns_unavailable(TAG)
     if reason is not None:
         pytest.skip(f'network namespaces cannot be created here: {reason}')
@@ -630,7 +634,8 @@ def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
 def disturbance(run: Partition) -> Optional[str]:
     """Why a run does not show the partition alone (None: it does): an odometry timeout
     other than the cut's means the machine stalled the loop for more than odom_timeout_s
-    (with the watchdog holding a command meant for one period all that while)."""
+    (with the watchdog holding a command meant for one period all that while).
+    """
     timeouts = run.rec.state[:, STATE_INDEX['odom_timeouts']]
     before = timeouts[run.rec.state_wall < run.cut_wall]
     extra = (timeouts[-1] - 1.0) if len(timeouts) else 0.0
@@ -643,7 +648,8 @@ def disturbance(run: Partition) -> Optional[str]:
 @contextmanager
 def machine_lock(timeout_s: float) -> Iterator[None]:
     """Hold LOCK_FILE: one partition run at a time on this machine (each is five 100 Hz
-    processes; two at once on two cores stall each other's loops)."""
+    processes; two at once on two cores stall each other's loops).
+    """
     with open(LOCK_FILE, 'w') as handle:
         deadline = time.monotonic() + timeout_s
         while True:
@@ -662,7 +668,7 @@ def machine_lock(timeout_s: float) -> Iterator[None]:
 
 @pytest.fixture(scope='module')
 def paper_start_up_peak_nm() -> float:
-    """max |τ| of the paper run's start-up (offline, same step functions) [N·m]."""
+    """Max |τ| of the paper run's start-up (offline, same step functions) [N·m]."""
     result = run_offline(Scenario.load(duration_s=3.0))
     columns = [TIMESERIES_COLUMNS.index('tau_r'), TIMESERIES_COLUMNS.index('tau_l')]
     return float(np.abs(result.timeseries[:, columns]).max())
@@ -802,7 +808,8 @@ def test_controller_sends_one_zero_command_after_its_odometry_timeout(partition_
 def test_controller_restarts_its_integral_from_zero_when_odometry_returns(partition_runs,
                                                                           action):
     """S = e_v + K_v ∫ e_v (Eq. 21) with the integral (a left sum over the stamps) restarted
-    at the first odometry after the restore, read off the controller's own ~/state."""
+    at the first odometry after the restore, read off the controller's own ~/state.
+    """
     run = partition_runs(action)
     rec = run.rec
     kv = np.array(Scenario.load().controller.gains.K_v)
@@ -842,7 +849,8 @@ def test_reference_waits_while_the_controller_has_no_odometry(partition_runs, ac
     """~/active False at the odometry timeout, True after the restore; in between every
     reference C published is the same pose at rest, and the first moving one after it is
     within a few periods of travel from that pose (it went on from there, not from where a
-    running trajectory would be, v_r × the outage further on)."""
+    running trajectory would be, v_r × the outage further on).
+    """
     run = partition_runs(action)
     rec = run.rec
     changes = [(float(w), bool(a)) for w, a in zip(rec.active_wall, rec.active)]
@@ -869,7 +877,8 @@ def test_replay_reproduces_every_torque_across_the_outage(partition_runs, action
     """C's bag through ``twmr replay-check``'s replay: the torques the controller computed,
     across the outage, the integral's restart and the steps on a held or carried reference,
     from the recorded odometry, bit for bit; at least every step from the restart on (the
-    recorder may have joined the odometry stream after the controller's first steps)."""
+    recorder may have joined the odometry stream after the controller's first steps).
+    """
     run = partition_runs(action)
     replayed = list(replay(run.folder / 'bag_c', load_parameters()))
     differ = [(t_ns, ours, theirs) for t_ns, ours, theirs in replayed if ours != theirs]

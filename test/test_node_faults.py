@@ -24,18 +24,17 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import shut_down, spin_for, spin_until, state_of
 from std_msgs.msg import Bool, Float64MultiArray
 
-from twmr_control.core.controller import ControllerState, control_step
-from twmr_control.ros.controller_node import ControllerNode
+from twmr_control.core.controller import control_step, ControllerState, Measurement
 from twmr_control.core.reference import carry_forward
 from twmr_control.core.tracking import tracking_error
 from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.ros.controller_node import ControllerNode
+from twmr_control.ros.conversions import fill_odometry, read_odometry
 from twmr_sim.errors import SimulationError
 from twmr_sim.ros.plant_node import PlantNode
-from twmr_control.ros.conversions import fill_odometry, read_odometry
-
-from ros_helpers import shut_down, spin_for, spin_until, state_of
 
 QUIET_S = 0.3  # a message that was going to come would have come by then
 PERIOD_NS = 10_000_000
@@ -236,7 +235,8 @@ def test_plant_refuses_a_bad_torque_command_and_keeps_waiting(rig, bad):
 def test_a_diverging_simulated_plant_stops_with_an_error(rig):
     """A torque the RK4 cannot follow (1e300 N·m: the state overflows) ends the plant with
     a SimulationError naming the torque and the parameter that bounds it, not NaN odometry
-    or a math domain error from deep in the integrator."""
+    or a math domain error from deep in the integrator.
+    """
     plant = rig.add(PlantNode(context=rig.context))
     driver = rig.add(PlantDriver(rig.context))
     spin_until(rig.executor, lambda: len(driver.odometry) == 1, 'the first state')
@@ -295,7 +295,8 @@ def test_a_valid_live_gain_change_acts_from_the_next_step(rig):
     """Two controllers on the same input; C1 := 12 on one of them after the first step.
 
     Before the change the torques agree; from the next step on they differ, and each is the
-    pure ``control_step`` with its own C1 on that input (the same integral history)."""
+    pure ``control_step`` with its own C1 on that input (the same integral history).
+    """
     t0_ns = time.time_ns()
     unchanged = ControllerUnderTest(rig, namespace='c10', t0_ns=t0_ns)
     changed = ControllerUnderTest(rig, namespace='c12', t0_ns=t0_ns)
@@ -308,8 +309,8 @@ def test_a_valid_live_gain_change_acts_from_the_next_step(rig):
     def replay(name: str, config: Any, msg: Odometry) -> Tuple[float, float]:
         t_ns, x, y, phi, v, omega = read_odometry(msg)
         reference = carry_forward(REFERENCE, (t_ns - changed.reference_ns) / 1e9)
-        output = control_step(replicas[name], config, t_ns * 1e-9, x, y, phi, v, omega,
-                              *reference)
+        output = control_step(replicas[name], config, t_ns * 1e-9,
+                              Measurement(x, y, phi, v, omega), reference)
         return output.tau_r, output.tau_l
 
     k = 1
@@ -342,7 +343,8 @@ def test_a_valid_live_gain_change_acts_from_the_next_step(rig):
 ])
 def test_sim_time_makes_auto_sync_wait_for_the_matching_reference(rig, when):
     """``reference_sync: auto`` is ``exact`` under sim time: odometry without a reference of
-    its stamp waits (here up to reference_timeout_s = 60 s) and is answered once it comes."""
+    its stamp waits (here up to reference_timeout_s = 60 s) and is answered once it comes.
+    """
     overrides = (LONG_TIMEOUT, Parameter('reference_timeout_s', value=60.0))
     if when == 'at-start':
         overrides += (Parameter('use_sim_time', value=True),)
@@ -366,7 +368,8 @@ def test_exact_sync_under_a_stalled_reference_stream_still_falls_back(rig):
     """Exact sync with the references stopped, odometry every 50 ms (well under
     reference_timeout_s = 0.2 s): each new message replaces the one waiting (counted stale)
     without restarting the wait, so reference_timeout_s after the first began to wait the
-    newest is answered against the latest reference carried forward."""
+    newest is answered against the latest reference carried forward.
+    """
     overrides = (LONG_TIMEOUT, Parameter('use_sim_time', value=True),
                  Parameter('reference_timeout_s', value=0.2))
     under_test = ControllerUnderTest(rig, overrides=overrides)
@@ -390,7 +393,8 @@ def test_exact_sync_under_a_stalled_reference_stream_still_falls_back(rig):
 def test_odometry_waiting_at_an_odometry_timeout_is_never_computed(rig):
     """Exact sync, reference_timeout_s (1 s) above odom_timeout_s (0.3 s): a message still
     waiting for its reference when odometry times out is dropped, so its reference arriving
-    afterwards computes nothing: no torque after the zero command, ~/active stays False."""
+    afterwards computes nothing: no torque after the zero command, ~/active stays False.
+    """
     overrides = (Parameter('odom_timeout_s', value=0.3), Parameter('use_sim_time', value=True),
                  Parameter('reference_timeout_s', value=1.0))
     under_test = ControllerUnderTest(rig, overrides=overrides)
@@ -407,7 +411,8 @@ def test_odometry_waiting_at_an_odometry_timeout_is_never_computed(rig):
 
 def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):
     """Exact sync: odometry t2 waits for R(t2); t3 comes with R(t3) and is computed; R(t2)
-    arriving afterwards must not compute t2 (a step back in time, dt < 0 in the integral)."""
+    arriving afterwards must not compute t2 (a step back in time, dt < 0 in the integral).
+    """
     overrides = (LONG_TIMEOUT, Parameter('use_sim_time', value=True),
                  Parameter('reference_timeout_s', value=60.0))
     under_test = ControllerUnderTest(rig, overrides=overrides)
@@ -427,7 +432,8 @@ def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):
 def test_a_live_odom_qos_change_subscribes_again_and_keeps_what_waits(rig):
     """``odom_qos``: auto is best effort on wall time (extrapolate) and reliable under exact
     sync; a live change makes a new reader first and takes what waits in the old one, so a
-    message published just before the change is still answered."""
+    message published just before the change is still answered.
+    """
     under_test = ControllerUnderTest(rig)
     controller, driver, stamp = under_test.controller, under_test.driver, under_test.stamp
     reliability = lambda: controller._odom_sub.qos_profile.reliability  # noqa: E731

@@ -244,8 +244,9 @@ def test_typo_in_a_parameter_file_exits_with_one_line(tmp_path):
     pytest.param(['-p', 'gains.C1:=[1.0'], 'gains.C1', id='unparsable-rule'),
 ])
 def test_unreadable_arguments_exit_without_traceback(args, parameter, tmp_path):
-    """rcl itself logs one ``[ERROR] ... Failed to parse global arguments`` line first; the
-    node's own message must come last and name what was wrong."""
+    """Rcl itself logs one ``[ERROR] ... Failed to parse global arguments`` line first; the
+    node's own message must come last and name what was wrong.
+    """
     with children([('twmr_control.ros.controller_node', args)], tmp_path) as (child,):
         code = child.wait_for_exit(BAD_START_TIMEOUT_S)
         stderr = child.stderr

@@ -17,13 +17,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import shut_down, spin_until
 from std_msgs.msg import Bool
 
-from twmr_control.ros.path_node import PathNode
 from twmr_control.core.trajectory_clock import TrajectoryClock
 from twmr_control.ros.conversions import read_odometry
-
-from ros_helpers import shut_down, spin_until
+from twmr_control.ros.path_node import PathNode
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE,

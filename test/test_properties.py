@@ -9,20 +9,23 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 
 from twmr_control.core.controller import (
+    control_step,
     ControllerConfig,
     ControllerState,
-    control_step,
     Gains,
     LAWS,
+    Measurement,
     SWITCHING,
 )
+from twmr_control.core.robot import RobotParameters
+from twmr_control.core.trajectory import ReferencePoint
 from twmr_sim.plant.odometry import OdometryChannel, OdometryFaults
 from twmr_sim.plant.simulator import Plant, PlantConfig
-from twmr_control.core.robot import RobotParameters
 
 PROPERTY = settings(max_examples=200, deadline=None)
 
@@ -68,7 +71,7 @@ def test_control_step_returns_finite_limited_torques(config, steps):
     t = 0.0
     for dt, sample in steps:
         t += dt
-        output = control_step(state, config, t, *sample)
+        output = control_step(state, config, t, Measurement(*sample[:5]), ReferencePoint(*sample[5:]))
         assert all(math.isfinite(value) for value in output[:13]), output
         if config.torque_limit_nm > 0.0:
             limit = config.torque_limit_nm
@@ -87,7 +90,7 @@ def test_a_blocked_integral_never_grows(config, steps):
         t += dt
         before = (abs(state.integral1), abs(state.integral2))
         blocked = config.torque_limit_nm > 0.0 and bool(state.prev_saturated)
-        control_step(state, config, t, *sample)
+        control_step(state, config, t, Measurement(*sample[:5]), ReferencePoint(*sample[5:]))
         if blocked:
             assert abs(state.integral1) <= before[0] and abs(state.integral2) <= before[1]
 

@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """A recorded ``twmr run`` (real ROS graph, real bag): independent readers, the report,
-replay regression, and the report's errors on bags that cannot give it what it needs."""
+replay regression, and the report's errors on bags that cannot give it what it needs.
+"""
 from __future__ import annotations
 
 import json
@@ -13,8 +14,8 @@ import numpy as np
 import pytest
 import yaml
 
-from twmr_sim.cli.main import main
 from twmr_sim.analysis.run_data import RunData
+from twmr_sim.cli.main import main
 
 DURATION_S = 12.0  # > 10 s, so the steady-state metrics exist
 STEPS = 1201
@@ -37,8 +38,8 @@ def _counts_rosbags(bag: Path) -> dict:
 
 
 def _counts_mcap(bag: Path) -> dict:
-    from mcap_ros2.decoder import DecoderFactory
     from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
     counts: dict = {}
     for path in sorted(bag.glob('*.mcap')):
         with open(path, 'rb') as handle:
@@ -190,7 +191,8 @@ def test_report_refuses_empty_truncated_and_missing_bags(recorded_run: Path, tmp
 
 def test_report_opens_the_bag_of_a_run_killed_with_sigkill(tmp_path: Path) -> None:
     """``twmr run`` killed mid-run: its bag (no metadata.yaml, MCAP without summary) still
-    gives a report of everything flushed before the kill."""
+    gives a report of everything flushed before the kill.
+    """
     import os
     import signal
     import subprocess

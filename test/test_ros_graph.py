@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 from twmr_sim.cli import main as cli
-from twmr_sim.ros.graph import run_graph
-from twmr_sim.offline.runner import RunResult, run_offline, TIMESERIES_COLUMNS
+from twmr_sim.offline.runner import run_offline, RunResult, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
+from twmr_sim.ros.graph import run_graph
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 TOLERANCE = 1e-9

@@ -12,19 +12,19 @@ from typing import Callable, Dict, Tuple
 import numpy as np
 import pytest
 
-from twmr_control.core.controller import ControllerState, control_step
-from twmr_sim.cli import main as cli
+from twmr_control.core.controller import control_step, ControllerState, Measurement
 from twmr_control.core.dynamics import inertia_matrix, wheel_map
 from twmr_control.core.errors import ConfigFileError, ParameterError
+from twmr_sim.cli import main as cli
+from twmr_sim.offline.runner import run_offline, RunResult
+from twmr_sim.offline.scenario import available_scenarios, Scenario, scenario_dir
 from twmr_sim.plant.odometry import (
+    odometry_faults_from_parameters,
     OdometryChannel,
     OdometryFaults,
-    odometry_faults_from_parameters,
 )
-from twmr_sim.plant.watchdog import CommandWatchdog, WatchdogConfig
 from twmr_sim.plant.simulator import Plant
-from twmr_sim.offline.runner import RunResult, run_offline
-from twmr_sim.offline.scenario import available_scenarios, Scenario, scenario_dir
+from twmr_sim.plant.watchdog import CommandWatchdog, WatchdogConfig
 
 SCENARIOS = ('nominal', 'smooth', 'disturbance_constant', 'disturbance_sinusoid',
              'disturbance_beyond_bound', 'mismatch', 'torque_limit', 'odom_noise',
@@ -158,8 +158,8 @@ def _instrumented_run(controller_limit: float, duration: float = 20.0) -> Dict[s
     rows = []
     for _ in range(scenario.steps + 1):
         t = plant.t
-        output = control_step(state, scenario.controller, t, *plant.state[:5],
-                              *scenario.trajectory.sample(t))
+        output = control_step(state, scenario.controller, t, Measurement(*plant.state[:5]),
+                              scenario.trajectory.sample(t))
         plant_saturated = max(abs(output.tau_r), abs(output.tau_l)) >= limit
         rows.append((t, state.integral1, state.integral2, output.s1, output.s2,
                      plant_saturated))
@@ -354,8 +354,8 @@ def _moving_plant(action: str) -> Tuple[Plant, CommandWatchdog, Scenario]:
     watchdog = CommandWatchdog(plant, scenario.watchdog)
     state = ControllerState()
     for _ in range(scenario.steps):
-        output = control_step(state, scenario.controller, plant.t, *plant.state[:5],
-                              *scenario.trajectory.sample(plant.t))
+        output = control_step(state, scenario.controller, plant.t,
+                              Measurement(*plant.state[:5]), scenario.trajectory.sample(plant.t))
         watchdog.command(output.tau_r, output.tau_l)
         watchdog.advance(scenario.control_period_ns)
     return plant, watchdog, scenario

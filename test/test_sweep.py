@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 import yaml
 
+from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.batch.engine import run_batch, simulate_chunk
 from twmr_sim.batch.online_metrics import OnlineMetrics
 from twmr_sim.cli.main import main
-from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.errors import SimulationError
 from twmr_sim.offline.metrics import compute_metrics
 from twmr_sim.offline.runner import run_offline
@@ -80,7 +80,8 @@ def spec_document(**changes):
 @pytest.fixture(params=['compiled', 'numpy'])
 def plant_path(request, monkeypatch):
     """The batch engine's plant: numba's compiled kernel (skipped where numba is not
-    installed), or the numpy fallback of ``integrate_hold``."""
+    installed), or the numpy fallback of ``integrate_hold``.
+    """
     from twmr_sim.batch import kernels
     if request.param == 'numpy':
         monkeypatch.setattr(kernels, 'batch_hold', lambda: None)
@@ -138,7 +139,8 @@ def test_sweep_variants_equal_single_offline_runs(robustness_sweep):
 
 def test_batch_of_mixed_structures_equals_single_runs(plant_path):
     """Variants that cannot share a batch (law, switching, torque limit, disturbance kind)
-    are grouped; with either plant, each equals its single run."""
+    are grouped; with either plant, each equals its single run.
+    """
     overrides = [[], ['controller_node.switching=tanh'],
                  ['controller_node.torque_limit_nm=60.0', 'plant_node.torque_limit_nm=60.0'],
                  ['controller_node.law=computed_torque', 'plant_node.wheel_friction=0.05'],

@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-from twmr_control.core.tracking import tracking_error
-from twmr_control.core.trajectory import Segment, Trajectory, trajectory_from_parameters
 from twmr_control.core.array_math import NUMPY, wrap_angle
 from twmr_control.core.parameters import load_parameters, node_parameters
 from twmr_control.core.pose import Pose2D
+from twmr_control.core.tracking import tracking_error
+from twmr_control.core.trajectory import Segment, Trajectory, trajectory_from_parameters
 
 PAPER_SEGMENTS = ['line 2.0', 'arc 2.0 90', 'line 2.0', 'arc 2.0 90', 'line 2.0']
 
@@ -51,7 +51,8 @@ def test_paper_path_length_and_duration(paper_path):
 def test_paper_path_end_pose_by_hand(paper_path):
     """(0.25, 0.4, 0) → line 2 → (2.25, 0.4, 0) → left arc R 2 about (2.25, 2.4) →
     (4.25, 2.4, π/2) → line 2 → (4.25, 4.4, π/2) → left arc R 2 about (2.25, 4.4) →
-    (2.25, 6.4, π) → line 2 → (0.25, 6.4, π)."""
+    (2.25, 6.4, π) → line 2 → (0.25, 6.4, π).
+    """
     joints = joint_times(paper_path)
     expected = [(2.25, 0.4, 0.0), (4.25, 2.4, math.pi / 2), (4.25, 4.4, math.pi / 2),
                 (2.25, 6.4, math.pi)]
@@ -186,7 +187,8 @@ def test_wrap_angle_random_range_and_period():
 
 def test_wrap_angle_range_at_float_boundaries():
     """(−π, π] holds in floating point too, for angles one ulp either side of ±π and for odd
-    multiples of π a heading may accumulate to (NOTES §2: e3 wrapped to (−π, π])."""
+    multiples of π a heading may accumulate to (NOTES §2: e3 wrapped to (−π, π]).
+    """
     angles = [np.nextafter(math.pi, 4.0), np.nextafter(math.pi, 0.0),
               np.nextafter(-math.pi, -4.0), np.nextafter(-math.pi, 0.0)]
     angles += [k * math.pi for k in range(-41, 42, 2)]

@@ -29,7 +29,7 @@ or on numpy arrays (a batch of variants).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping, NamedTuple, Optional, Tuple
+from typing import Any, Mapping, NamedTuple, Optional, Protocol, Tuple
 
 from twmr_control.core.array_math import SCALAR
 from twmr_control.core.dynamics import TorqueMap
@@ -37,6 +37,7 @@ from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import ROBOT_PARAMS, RobotParameters
 from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
 from twmr_control.core.tracking import tracking_error, tracking_error_rate
+from twmr_control.core.trajectory import ReferencePoint
 
 LAWS = ('ismc', 'computed_torque', 'computed_torque_high_gain')
 SWITCHING = ('sign', 'sat', 'tanh')
@@ -204,21 +205,53 @@ class ControllerState:
         self.prev_saturated: Any = False
 
 
+class Measured(Protocol):
+    """The measured state of M: ``Measurement``, or anything with its fields (odometry)."""
+
+    @property
+    def x(self) -> Any: ...  # noqa: D102 (the fields are Measurement's)
+
+    @property
+    def y(self) -> Any: ...  # noqa: D102
+
+    @property
+    def phi(self) -> Any: ...  # noqa: D102
+
+    @property
+    def v(self) -> Any: ...  # noqa: D102
+
+    @property
+    def omega(self) -> Any: ...  # noqa: D102
+
+
+class Measurement(NamedTuple):
+    """The measured state of M: floats for one robot, arrays for a batch of variants."""
+
+    x: Any      # position of M in odom [m]
+    y: Any      # [m]
+    phi: Any    # heading [rad]
+    v: Any      # linear velocity of M, body frame [m/s]
+    omega: Any  # angular velocity [rad/s]
+
+
 def control_step(state: ControllerState, config: ControllerConfig, t: float,
-                 x: Any, y: Any, phi: Any, v: Any, omega: Any,
-                 x_r: Any, y_r: Any, phi_r: Any, v_r: Any, omega_r: Any,
+                 measured: Measured, reference: ReferencePoint,
                  xp: Any = SCALAR) -> ControlOutput:
     """One control step at time t [s] (module docstring); updates ``state``.
 
     Args:
-        state: the integral state, updated in place.
-        config: law, gains and model.
-        t: stamp of the measurement [s]; must not decrease between calls.
-        x, y, phi: measured pose of M in odom [m, m, rad].
-        v, omega: measured body velocities [m/s, rad/s].
-        x_r, y_r, phi_r, v_r, omega_r: the reference R at t.
+        state: The integral state, updated in place.
+        config: Law, gains and model.
+        t: Stamp of the measurement [s]; must not decrease between calls.
+        measured: Pose of M in odom [m, m, rad] and body velocities [m/s, rad/s].
+        reference: The reference R at t: pose in odom and (v_r, ω_r).
         xp: ``SCALAR`` for floats, ``NUMPY`` for batch arrays.
+
+    Returns:
+        The command and the quantities behind it.
     """
+    x, y, phi, v, omega = measured.x, measured.y, measured.phi, measured.v, measured.omega
+    x_r, y_r, phi_r, v_r, omega_r = reference
     gains = config.gains
     c1, c2, c3 = gains.C1, gains.C2, gains.C3
     e1, e2, e3 = tracking_error(x, y, phi, x_r, y_r, phi_r, xp)

@@ -188,7 +188,7 @@ class ControllerNode(TwmrNode):
         odometry, reference = pair
         t_ns = odometry.t_ns
         t = t_ns * 1e-9
-        output = control_step(self.state, self.config, t, *odometry[1:], *reference)
+        output = control_step(self.state, self.config, t, odometry, reference)
         tau_r, tau_l = output.tau_r, output.tau_l
         if not (math.isfinite(tau_r) and math.isfinite(tau_l)):  # never publish NaN/Inf
             self.pairing.dropped_nonfinite += 1

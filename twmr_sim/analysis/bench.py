@@ -46,17 +46,18 @@ def bench_control_law(calls: int, repeats: int) -> List[Row]:
         calls: Calls per repeat.
         repeats: Repeats measured.
     """
-    from twmr_control.core.controller import ControllerState, control_step
+    from twmr_control.core.controller import control_step, ControllerState, Measurement
     scenario = Scenario.load()
     config, sample = scenario.controller, scenario.trajectory.sample
     pose = scenario.plant.initial_pose
     values = []
+    measured = Measurement(pose.x, pose.y, pose.phi, 0.05, 0.0)
     for _ in range(repeats):
         state = ControllerState()
         started = time.perf_counter()
         for k in range(calls):
             t = 0.01 * k
-            control_step(state, config, t, pose.x, pose.y, pose.phi, 0.05, 0.0, *sample(t))
+            control_step(state, config, t, measured, sample(t))
         values.append((time.perf_counter() - started) / calls * 1e6)
     return [summary_row('control law: control_step (KC + ISMC + computed torque)', 'µs/call',
                         values)]

@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The ROS measurements of ``twmr bench``: in-process and cross-process lockstep, the bare
-rclpy hop rate, odometry-to-torque latency and the recorder (rclpy imported when run)."""
+rclpy hop rate, odometry-to-torque latency and the recorder (rclpy imported when run).
+"""
 from __future__ import annotations
 
 import os
@@ -87,7 +88,8 @@ def bare_hop_rate(kind: str, round_trips: int) -> float:
 
 def graph_hops_per_step(graph: Any) -> int:
     """Message deliveries per control period in an ``InProcessGraph``: for each topic
-    published once a step, its matched subscriptions."""
+    published once a step, its matched subscriptions.
+    """
     plant, path, controller = graph.plant, graph.path, graph.controller
     publishers = [plant._clock_pub, plant._odom_pub, plant._truth_pub, plant._joints_pub,
                   path._reference_pub, controller._torque_pub, controller._state_pub]
@@ -106,6 +108,7 @@ def bench_in_process(kind: str, duration_s: float, repeats: int, round_trips: in
     """
     import rclpy
     from rclpy.context import Context
+
     from twmr_sim.ros.graph import InProcessGraph
 
     scenario = Scenario.load(duration_s=duration_s)
@@ -236,12 +239,13 @@ def bench_latency(samples: int) -> List[Row]:
     Returns:
         One row: median, p99, min and max [ms].
     """
-    import rclpy
     from nav_msgs.msg import Odometry
+    import rclpy
     from rclpy.clock import Clock, ClockType
     from rclpy.context import Context
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
+
     from twmr_control.ros.conversions import fill_odometry
 
     process = _spawn('twmr_control.ros.controller_node', '-p', 'use_sim_time:=false')
@@ -323,6 +327,7 @@ def bench_recorder(messages: int, repeats: int) -> List[Row]:
     from rclpy.context import Context
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray
+
     from twmr_sim.bag.recorder_node import RecorderNode
 
     rates, lost = [], []

@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``twmr replay-check``: a recorded run's odometry through a fresh controller, compared with
-the torques the controller recorded."""
+the torques the controller recorded.
+"""
 from __future__ import annotations
 
 import math
@@ -9,10 +10,11 @@ from pathlib import Path
 from typing import Any, Dict, Iterator, List, NamedTuple, Optional, Sequence, Tuple
 
 from twmr_control.core.controller import (
-    ControllerConfig,
-    ControllerState,
     control_step,
     controller_config_from_parameters,
+    ControllerConfig,
+    ControllerState,
+    Measurement,
 )
 from twmr_control.core.pairing import Odometry, OdometryPairing, Pair
 from twmr_control.core.parameters import load_parameters, node_parameters
@@ -21,9 +23,9 @@ from twmr_control.core.trajectory import ReferencePoint
 from twmr_sim.analysis.run_data import (
     bag_path,
     odometry_values,
-    STATE_TOPIC,
     state_row,
     state_stamp_ns,
+    STATE_TOPIC,
     topic_name,
     Values,
 )
@@ -133,7 +135,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     for odometry, used in _paired(messages, exact,
                                   round(float(flat.get('reference_max_gap_s', 10.0)) * NS_PER_S),
                                   float(flat.get('reference_timeout_s', 0.2))):
-        out = control_step(state, config, odometry.t_ns * 1e-9, *odometry[1:], *used)
+        out = control_step(state, config, odometry.t_ns * 1e-9, odometry, used)
         yield odometry.t_ns, (out.tau_r, out.tau_l), recorded.get(odometry.t_ns)
 
 
@@ -205,7 +207,7 @@ def _follow_state(steps: List[StateStep], measured: Dict[int, Values],
             known = False
         if not known or values is None:
             continue
-        out = control_step(state, config, t_ns * 1e-9, *values, *used)
+        out = control_step(state, config, t_ns * 1e-9, Measurement(*values), used)
         torque = (out.tau_r, out.tau_l)
         if not all(map(math.isfinite, torque)):  # the node sends zero and restarts
             torque = (0.0, 0.0)

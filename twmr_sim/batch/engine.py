@@ -15,7 +15,7 @@ from typing import Any, Callable, cast, Dict, List, NamedTuple, Optional, Sequen
 import numpy as np
 
 from twmr_control.core.array_math import NUMPY
-from twmr_control.core.controller import control_step, ControllerState
+from twmr_control.core.controller import control_step, ControllerState, Measurement
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.validation import integer
@@ -230,8 +230,8 @@ def simulate_chunk(scenarios: Sequence[Scenario],
             t = (k * period_ns) * S_PER_NS   # as Plant.t: integer ns, then seconds
             x, y, phi, v, omega = state[:5]
             point = sample(t)
-            command = control_step(controller_state, config, t, x, y, phi, v, omega, *point,
-                                   xp=NUMPY)
+            command = control_step(controller_state, config, t, Measurement(x, y, phi, v, omega),
+                                   point, xp=NUMPY)
             tau_r, tau_l = command.tau_r, command.tau_l
             times[row] = t
             reference[:, row] = point.x, point.y, point.phi

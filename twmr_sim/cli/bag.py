@@ -85,19 +85,17 @@ def _record(args: argparse.Namespace) -> int:
     if args.out is not None and args.out.exists():
         raise BagError(f'{args.out}: exists already (a recording never overwrites a bag)')
 
-    from rclpy.parameter import Parameter
-
     from twmr_sim.bag.recorder_node import run_recorder
 
-    overrides = [Parameter('use_sim_time', value=True)] if args.use_sim_time else []
+    ros_args = ['--ros-args', '-p', 'use_sim_time:=true'] if args.use_sim_time else []
     holder: dict[str, Path] = {}
 
     def keep_path(node: Any) -> None:
         holder['path'] = node.bag_path
 
-    run_recorder(args=[], duration=args.duration, topics=args.topics,
+    run_recorder(args=ros_args, duration=args.duration, topics=args.topics,
                  all_topics=args.all_topics, output=args.out, writer_options=options,
-                 parameter_overrides=overrides, on_start=keep_path)
+                 on_start=keep_path)
     path = holder.get('path')
     if path is not None and path.exists():
         bag = BagReader(path, allow_empty=True)

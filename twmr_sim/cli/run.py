@@ -14,7 +14,8 @@ from twmr_sim.offline.scenario import Scenario
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options every simulating command shares (--config, --scenario, --duration,
-    --switching, --set)."""
+    --switching, --set).
+    """
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS 2 parameter file (default: the installed config/paper.yaml)')
     parser.add_argument('--scenario', default=None, metavar='NAME|FILE',

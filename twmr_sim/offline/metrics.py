@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """Run metrics from a time series on the true state: one function for the offline runner,
-the ROS run and ``twmr report``."""
+the ROS run and ``twmr report``.
+"""
 from __future__ import annotations
 
 import math
@@ -9,8 +10,8 @@ from typing import Any, Dict, Optional
 
 import numpy as np
 
-from twmr_control.core.tracking import tracking_error
 from twmr_control.core.array_math import NUMPY
+from twmr_control.core.tracking import tracking_error
 
 STEADY_AFTER_S = 10.0
 SETTLING_BANDS = {'1cm_1deg': (0.01, math.radians(1.0)),

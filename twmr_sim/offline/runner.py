@@ -15,7 +15,7 @@ from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from twmr_control.core.controller import ControllerState, control_step
+from twmr_control.core.controller import control_step, ControllerState, Measurement
 from twmr_sim.offline.metrics import compute_metrics
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
@@ -94,9 +94,8 @@ def run_offline(scenario: Scenario) -> RunResult:
     started = time.perf_counter()
     for k in range(steps + 1):
         t = plant.t
-        x, y, phi, v, omega = plant.state[:5]
         reference = sample(t)
-        output = control_step(state, config, t, x, y, phi, v, omega, *reference)
+        output = control_step(state, config, t, Measurement(*plant.state[:5]), reference)
         rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
                                    (output.tau_r, output.tau_l)))
         if k < steps:
@@ -137,9 +136,9 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
         true_state = plant.state
         measurement = channel.measure(plant.t_ns, true_state)
         if measurement is not None:
-            stamp_ns, (x, y, phi, v, omega) = measurement[0], measurement[1][:5]
-            stamp = stamp_ns * 1e-9
-            output = control_step(state, config, stamp, x, y, phi, v, omega, *sample(stamp))
+            stamp = measurement[0] * 1e-9
+            output = control_step(state, config, stamp, Measurement(*measurement[1][:5]),
+                                  sample(stamp))
             watchdog.command(output.tau_r, output.tau_l)
             s1, s2 = output.s1, output.s2
             controller_steps += 1

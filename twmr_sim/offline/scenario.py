@@ -12,10 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Union
 
-from twmr_control.core.controller import ControllerConfig, controller_config_from_parameters
-from twmr_control.core.trajectory import Trajectory, trajectory_from_parameters
+from twmr_control.core.controller import controller_config_from_parameters, ControllerConfig
 from twmr_control.core.errors import ParameterError
-from twmr_sim.plant.odometry import odometry_faults_from_parameters, OdometryFaults
 from twmr_control.core.parameters import (
     apply_overrides,
     default_config_dir,
@@ -25,14 +23,16 @@ from twmr_control.core.parameters import (
     node_parameters,
     paper_config_path,
 )
+from twmr_control.core.time import NS_PER_S, period_ns
+from twmr_control.core.trajectory import Trajectory, trajectory_from_parameters
+from twmr_control.core.validation import positive
+from twmr_sim.plant.odometry import odometry_faults_from_parameters, OdometryFaults
+from twmr_sim.plant.simulator import plant_config_from_parameters, PlantConfig
 from twmr_sim.plant.watchdog import (
     check_command_timeout,
     watchdog_config_from_parameters,
     WatchdogConfig,
 )
-from twmr_control.core.time import NS_PER_S, period_ns
-from twmr_sim.plant.simulator import plant_config_from_parameters, PlantConfig
-from twmr_control.core.validation import positive
 
 
 def scenario_dir() -> Path:

@@ -11,14 +11,21 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple, Tuple
 
-from twmr_control.core.dynamics import _inv, _mul, coriolis_entries, inertia_entries, Mat2
-from twmr_control.core.dynamics import wheel_map_entries
+from twmr_control.core.dynamics import (
+    _inv,
+    _mul,
+    coriolis_entries,
+    inertia_entries,
+    Mat2,
+    wheel_map_entries,
+)
 from twmr_control.core.robot import RobotParameters
 
 
 class PlantCoefficients(NamedTuple):
     """Constant matrices of ż = A τ − f − ω C z − F z (module docstring), plus b, r for the
-    wheel-angle kinematics."""
+    wheel-angle kinematics.
+    """
 
     A: Mat2
     C: Mat2

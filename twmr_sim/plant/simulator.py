@@ -14,18 +14,18 @@ import math
 from typing import Any, Mapping, Optional, Tuple
 
 from twmr_control.core.array_math import SCALAR
-from twmr_sim.plant.disturbance import Disturbance
 from twmr_control.core.dynamics import inertia_entries
-from twmr_sim.plant.dynamics import PlantCoefficients, State
 from twmr_control.core.errors import ParameterError
-from twmr_sim.errors import SimulationError
+from twmr_control.core.parameters import subtree
+from twmr_control.core.pose import Pose2D
+from twmr_control.core.robot import RobotParameters
 from twmr_control.core.time import NS_PER_S
+from twmr_control.core.validation import choice
+from twmr_sim.errors import SimulationError
+from twmr_sim.plant.disturbance import Disturbance
+from twmr_sim.plant.dynamics import PlantCoefficients, State
 from twmr_sim.plant.integrator import integrate_hold
 from twmr_sim.plant.parameters import plant_parameters, TIMEOUT_ACTIONS
-from twmr_control.core.pose import Pose2D
-from twmr_control.core.parameters import subtree
-from twmr_control.core.robot import RobotParameters
-from twmr_control.core.validation import choice
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,8 @@ class Plant:
     def _integrate(self, tau_r: float, tau_l: float, step_ns: int, substeps: int) -> None:
         """``integrate_hold`` from the current state and time; refuses a state that is no
         longer finite (huge torques make RK4 overflow, and cos(±inf) fails) with an error
-        that says when and under which torque, instead of carrying NaN on."""
+        that says when and under which torque, instead of carrying NaN on.
+        """
         duration_s = step_ns * substeps * 1e-9
         try:
             state = integrate_hold(self.state, tau_r, tau_l, self.t, step_ns * 1e-9, substeps,

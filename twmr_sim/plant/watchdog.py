@@ -10,10 +10,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Tuple
 
-from twmr_sim.plant.dynamics import State
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S
-from twmr_sim.plant.parameters import PLANT_SCHEMA, plant_parameters
+from twmr_sim.plant.dynamics import State
+from twmr_sim.plant.parameters import plant_parameters, PLANT_SCHEMA
 from twmr_sim.plant.simulator import Plant
 
 
@@ -43,7 +43,8 @@ def check_command_timeout(config: WatchdogConfig, control_period_ns: int,
                           prefix: str = 'plant_node') -> None:
     """A timeout shorter than the control period would expire between two commands of a
     healthy controller: refused, naming the parameter (its default is set in seconds, so
-    below 1 / command_timeout_s Hz it must be set)."""
+    below 1 / command_timeout_s Hz it must be set).
+    """
     if 0.0 < config.command_timeout_s * NS_PER_S < control_period_ns:
         raise ParameterError(
             f'{prefix}.command_timeout_s: expected 0 (off) or at least one control period '

@@ -34,16 +34,19 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from twmr_sim.plant.dynamics import State
 from twmr_control.core.errors import ParameterError
-from twmr_sim.plant.odometry import OdometryChannel, odometry_faults_from_parameters
 from twmr_control.core.time import NS_PER_S, period_ns
 from twmr_control.ros.conversions import fill_odometry, ns_to_stamp
 from twmr_control.ros.node import CONTROL_QOS, declare_schema, run_node, STREAM_QOS, TwmrNode
+from twmr_sim.plant.dynamics import State
+from twmr_sim.plant.odometry import odometry_faults_from_parameters, OdometryChannel
 from twmr_sim.plant.parameters import PLANT_SCHEMA
 from twmr_sim.plant.simulator import Plant, plant_config_from_parameters
-from twmr_sim.plant.watchdog import (check_command_timeout, CommandWatchdog,
-                                     watchdog_config_from_parameters)
+from twmr_sim.plant.watchdog import (
+    check_command_timeout,
+    CommandWatchdog,
+    watchdog_config_from_parameters,
+)
 
 WAIT_REPORT_S = 1.0
 StepListener = Callable[[int, State, Tuple[float, float]], None]
@@ -142,7 +145,8 @@ class PlantNode(TwmrNode):
     def _step(self, command: Optional[Tuple[float, float]]) -> bool:
         """Take ``command`` (None: none arrived), report the torque in force from now,
         advance one control period under the watchdog and publish; True when odometry went
-        out (so a reply is due)."""
+        out (so a reply is due).
+        """
         if command is not None:
             self.watchdog.command(*command)
         torque = self.watchdog.torque()
