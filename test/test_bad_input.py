@@ -78,18 +78,28 @@ BAD_OVERRIDES = [
     pytest.param(['path_node.segments=line 2.0'], 'path_node.segments', id='segments-string'),
     pytest.param(['path_node.speed_mps=0.0'], 'path_node.speed_mps', id='speed-zero'),
     pytest.param(['controller_node.gainz.C1=10.0'],
-                 'controller_node: expected parameters of controller_node, got unknown parameter(s) gainz.C1',
+                 'controller_node: expected parameters of controller_node, got unknown '
+                 'parameter(s) gainz.C1',
                  id='typo-node-parameter'),
-    pytest.param(['plant_node.rate_hzz=1000.0'], 'plant_node: expected parameters of plant_node, got unknown parameter(s) rate_hzz',
+    pytest.param(['plant_node.rate_hzz=1000.0'],
+                 'plant_node: expected parameters of plant_node, got unknown parameter(s) '
+                 'rate_hzz',
                  id='typo-plant-parameter'),
-    pytest.param(['path_node.sped_mps=0.05'], 'path_node: expected parameters of path_node, got unknown parameter(s) sped_mps',
+    pytest.param(['path_node.sped_mps=0.05'],
+                 'path_node: expected parameters of path_node, got unknown parameter(s) '
+                 'sped_mps',
                  id='typo-path-parameter'),
-    pytest.param(['controller_node.gains.C4=1.0'], 'controller_node: expected parameters of controller_node, got unknown parameter(s) gains.C4',
+    pytest.param(['controller_node.gains.C4=1.0'],
+                 'controller_node: expected parameters of controller_node, got unknown '
+                 'parameter(s) gains.C4',
                  id='typo-gain'),
-    pytest.param(['plant_node.robot.mc=1.0'], 'plant_node: expected parameters of plant_node, got unknown parameter(s) robot.mc',
+    pytest.param(['plant_node.robot.mc=1.0'],
+                 'plant_node: expected parameters of plant_node, got unknown parameter(s) '
+                 'robot.mc',
                  id='typo-robot-field'),
     pytest.param(['plant_node.disturbance.amplitud=[1.0, 1.0]'],
-                 'plant_node: expected parameters of plant_node, got unknown parameter(s) disturbance.amplitud', id='typo-disturbance-field'),
+                 'plant_node: expected parameters of plant_node, got unknown parameter(s) '
+                 'disturbance.amplitud', id='typo-disturbance-field'),
     pytest.param(['/**.control_rate_hz=400.0'], 'control_rate_hz',
                  id='control-period-not-whole-plant-steps'),
     pytest.param(['controller_node.control_rate_hz=50.0'], 'control_rate_hz',
@@ -147,7 +157,8 @@ def test_robot_parameters_accept_numpy_scalars_and_zero_offset():
 def test_robot_missing_field_is_named():
     values = dict(TABLE_1)
     del values['I_w']
-    with pytest.raises(ParameterError, match=r'plant_node\.robot: expected the fields .*, got no I_w'):
+    with pytest.raises(ParameterError,
+                       match=r'plant_node\.robot: expected the fields .*, got no I_w'):
         RobotParameters.from_mapping(values, 'plant_node.robot')
 
 

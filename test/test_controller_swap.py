@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The controller driven by something that is not the simulated plant, as on a real robot:
-odometry at jittered intervals and with latency, the reference from a latched publisher,
+"""The controller driven by something that is not the simulated plant, as on a real robot.
+
+Odometry at jittered intervals and with latency, the reference from a latched publisher,
 wall time, the torque topic remapped to a ros2_control effort controller, ``~/reset``.
 
 All in one process on one SingleThreadedExecutor, real DDS between the nodes.
@@ -134,8 +135,10 @@ def graph_factory(ros_context):
 
 
 def test_jittered_late_odometry_on_wall_time_is_answered_once_each(graph_factory):
-    """Wall time, ``reference_sync: auto`` → extrapolate: every odometry message gets exactly
-    one torque, computed against the reference carried forward (or back) to its stamp.
+    """Wall time, ``reference_sync: auto``: every odometry message gets exactly one torque.
+
+    On wall time ``auto`` is extrapolate: each torque is computed against the reference
+    carried forward (or back) to its stamp.
     """
     origin_ns = time.time_ns()
 
@@ -218,10 +221,12 @@ def test_remapped_torques_go_to_the_effort_controller(graph_factory):
 
 
 def test_a_recorded_wall_time_run_replays_bit_for_bit(graph_factory, ros_context, tmp_path):
-    """Wall-clock stamps (~1.8e9 s: a float t in ~/state is off by up to ~240 ns there) and
-    odometry in the bag that the controller never computed (a late message with an old
-    stamp and other values): the replay follows ~/state's exact stamps and the reference
-    each step used, and reproduces every torque.
+    """The replay of a recorded wall-time run reproduces every torque.
+
+    It follows ~/state's exact stamps and the reference each step used, through wall-clock
+    stamps (~1.8e9 s: a float t in ~/state is off by up to ~240 ns there) and odometry in the
+    bag that the controller never computed (a late message with an old stamp and other
+    values).
     """
     origin_ns = time.time_ns()
     graph = graph_factory(controller_kwargs=dict(

@@ -283,7 +283,8 @@ def test_integrate_hold_numpy_batch_matches_scalar_calls(robot, disturbance):
 
 
 class BatchRobot:
-    """RobotParameters' fields with array values (RobotParameters validates scalars only);
+    """RobotParameters' fields with array values (RobotParameters validates scalars only).
+
     ``mass`` and ``inertia`` are RobotParameters' own formulas.
     """
 
@@ -295,8 +296,9 @@ class BatchRobot:
 
 
 def test_integrate_hold_batch_of_robots():
-    """Coefficients built from array-valued parameters serve a batch of different robots
-    (the dynamics module's promise: operators only).
+    """Coefficients built from array-valued parameters serve a batch of different robots.
+
+    That is the dynamics module's promise: operators only.
     """
     m_c = np.array([20.0, 32.67, 45.0])
     c = PlantCoefficients.from_robot(BatchRobot(**{**TABLE_1, 'm_c': m_c}))

@@ -33,8 +33,10 @@ TABLE_1 = dict(b=0.39, r=0.16, d=0.45, l=1.2, m_c=32.67, m_w=2.75, I_c=17.85, I_
 
 
 def random_lanes(kind: str, friction: float, seed: int = 5):
-    """Per-lane states, torques, plants and disturbances of ``kind``, with magnitudes of the
-    paper's robot; step times fall inside the simulated window so the step switches on.
+    """Per-lane states, torques, plants and disturbances of ``kind``.
+
+    Magnitudes are those of the paper's robot; step times fall inside the simulated window so
+    the step switches on.
     """
     rng = np.random.default_rng(seed)
     t0 = 37.0
@@ -151,8 +153,10 @@ def textbook_rk4(state, tau_r, tau_l, t0, step, substeps, c, disturbance):
 
 @pytest.mark.parametrize('kind', KINDS)
 def test_rk4_hold_disturbance_is_disturbance_at(kind):
-    """rk4_hold evaluates f(t) its own way (a rotated sinusoid, integer kind codes); it is
-    still Disturbance.at at the RK4 stage times, over a hold long enough to see it.
+    """rk4_hold's f(t) is Disturbance.at at the RK4 stage times.
+
+    rk4_hold evaluates f(t) its own way (a rotated sinusoid, integer kind codes); the check
+    runs over a hold long enough to see it.
     """
     t0, states, _, plants, disturbances = random_lanes(kind, 0.3, seed=13)
     for lane in range(3):
@@ -189,8 +193,9 @@ def test_twmr_numba_0_disables_the_kernel(fresh_loader, monkeypatch):
 
 
 def test_cache_is_named_after_plant_source(compiled):
-    """Numba does not see edits of integrator.py in the lane loop's cache (kernels.py docstring):
-    the cache entry's name carries a digest of integrator.py.
+    """The lane loop's cache entry's name carries a digest of integrator.py.
+
+    Numba does not see edits of integrator.py in the lane loop's cache (kernels.py docstring).
     """
     digest = kernels._source_digest(integrator.__file__)
     assert digest and compiled.py_func.__qualname__ == f'hold_lanes_{digest}'

@@ -232,8 +232,10 @@ class Graph:
         return {process.name: process.stop() for process in order}
 
     def wait_for(self, what: str, check: Callable[[], Optional[str]], timeout_s: float) -> None:
-        """Poll the bags and ``check`` (None: done, else what it sees) every POLL_S, up to
-        ``timeout_s``; fails naming ``what`` and the last thing seen.
+        """Poll the bags and ``check`` every POLL_S until ``check`` is done, up to ``timeout_s``.
+
+        ``check`` returns None when done, else what it sees; on timeout this fails naming
+        ``what`` and the last thing seen.
         """
         deadline = time.monotonic() + timeout_s
         while True:
@@ -248,9 +250,11 @@ class Graph:
             time.sleep(POLL_S)
 
     def wait_until_idle(self, processes: Sequence[NamespacedProcess]) -> None:
-        """Until each of ``processes`` is past its start-up (imports, node set-up, discovery)
-        and uses less than IDLE_CPU of a core: the start-up of five Python processes on two
-        cores otherwise delays the first control periods by tenths of a second.
+        """Wait until each of ``processes`` has started and uses less than IDLE_CPU of a core.
+
+        Started: past its start-up (imports, node set-up, discovery). The start-up of five
+        Python processes on two cores otherwise delays the first control periods by tenths of
+        a second.
         """
         previous = {p.name: p.cpu_seconds() for p in processes}
         since = [time.monotonic()]
@@ -468,8 +472,9 @@ def slow_time_constant_s() -> float:
 
 
 def recovery_bound_s(cross_track_m: float) -> float:
-    """Time after the restore [s] by which the error is under TRACKED_M, given the largest
-    |e2| [m] seen in the second after FAST_S (module constants).
+    """Time after the restore [s] by which the error is under TRACKED_M (module constants).
+
+    ``cross_track_m`` is the largest |e2| [m] seen in the second after FAST_S.
     """
     e_folds = math.log(max(cross_track_m / TRACKED_M, 1.0))
     return FAST_S + SLOW_MARGIN * slow_time_constant_s() * e_folds + SLOW_GRACE_S
@@ -587,9 +592,10 @@ class DiscoveryFailure(AssertionError):
 
 @pytest.fixture(scope='module')
 def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
-    """``partition_runs(action)``: the run with that timeout action, made on first use in
-    namespaces of its own (removed right after it, also on failure) and shared by the tests.
-    Skips only when network namespaces cannot be made here.
+    """``partition_runs(action)``: the run with that timeout action, shared by the tests.
+
+    Each run is made on first use in namespaces of its own (removed right after it, also on
+    failure). Skips only when network namespaces cannot be made here.
     """
     reason = netns_unavailable(TAG)
     if reason is not None:
@@ -632,9 +638,10 @@ def partition_runs(tmp_path_factory) -> Iterator[Callable[[str], Partition]]:
 
 
 def disturbance(run: Partition) -> Optional[str]:
-    """Why a run does not show the partition alone (None: it does): an odometry timeout
-    other than the cut's means the machine stalled the loop for more than odom_timeout_s
-    (with the watchdog holding a command meant for one period all that while).
+    """Why a run does not show the partition alone (None: it does).
+
+    An odometry timeout other than the cut's means the machine stalled the loop for more than
+    odom_timeout_s (with the watchdog holding a command meant for one period all that while).
     """
     timeouts = run.rec.state[:, STATE_INDEX['odom_timeouts']]
     before = timeouts[run.rec.state_wall < run.cut_wall]
@@ -647,8 +654,9 @@ def disturbance(run: Partition) -> Optional[str]:
 
 @contextmanager
 def machine_lock(timeout_s: float) -> Iterator[None]:
-    """Hold LOCK_FILE: one partition run at a time on this machine (each is five 100 Hz
-    processes; two at once on two cores stall each other's loops).
+    """Hold LOCK_FILE: one partition run at a time on this machine.
+
+    Each is five 100 Hz processes; two at once on two cores stall each other's loops.
     """
     with open(LOCK_FILE, 'w') as handle:
         deadline = time.monotonic() + timeout_s
@@ -683,8 +691,9 @@ def first_index(condition: np.ndarray) -> Optional[int]:
 
 @pytest.mark.parametrize('action', ACTIONS)
 def test_dds_crosses_only_the_veth(partition_runs, action):
-    """UDPv4 only: no child maps Fast DDS shared memory; the veth carries the traffic, and
-    nothing crosses while it is down.
+    """UDPv4 only: the veth carries the traffic, and nothing crosses while it is down.
+
+    No child maps Fast DDS shared memory.
 
     "Nothing crosses" is read off the content, not off arrival times (a recorder may take a
     message late on a loaded machine): C took no odometry stamped after the link went down
@@ -807,8 +816,10 @@ def test_controller_sends_one_zero_command_after_its_odometry_timeout(partition_
 @pytest.mark.parametrize('action', ACTIONS)
 def test_controller_restarts_its_integral_from_zero_when_odometry_returns(partition_runs,
                                                                           action):
-    """S = e_v + K_v ∫ e_v (Eq. 21) with the integral (a left sum over the stamps) restarted
-    at the first odometry after the restore, read off the controller's own ~/state.
+    """The integral of S (Eq. 21) restarts at the first odometry after the restore.
+
+    S = e_v + K_v ∫ e_v with the integral a left sum over the stamps, read off the
+    controller's own ~/state.
     """
     run = partition_runs(action)
     rec = run.rec
@@ -846,10 +857,11 @@ def test_controller_restarts_its_integral_from_zero_when_odometry_returns(partit
 
 @pytest.mark.parametrize('action', ACTIONS)
 def test_reference_waits_while_the_controller_has_no_odometry(partition_runs, action):
-    """~/active False at the odometry timeout, True after the restore; in between every
-    reference C published is the same pose at rest, and the first moving one after it is
-    within a few periods of travel from that pose (it went on from there, not from where a
-    running trajectory would be, v_r × the outage further on).
+    """~/active is False at the odometry timeout, True after the restore; the reference waits.
+
+    In between, every reference C published is the same pose at rest, and the first moving one
+    after it is within a few periods of travel from that pose (it went on from there, not from
+    where a running trajectory would be, v_r × the outage further on).
     """
     run = partition_runs(action)
     rec = run.rec
@@ -874,9 +886,10 @@ def test_reference_waits_while_the_controller_has_no_odometry(partition_runs, ac
 
 @pytest.mark.parametrize('action', ACTIONS)
 def test_replay_reproduces_every_torque_across_the_outage(partition_runs, action):
-    """C's bag through ``twmr replay-check``'s replay: the torques the controller computed,
-    across the outage, the integral's restart and the steps on a held or carried reference,
-    from the recorded odometry, bit for bit; at least every step from the restart on (the
+    """C's bag through ``twmr replay-check``'s replay gives the torques the controller computed.
+
+    From the recorded odometry, bit for bit, across the outage, the integral's restart and the
+    steps on a held or carried reference; at least every step from the restart on (the
     recorder may have joined the odometry stream after the controller's first steps).
     """
     run = partition_runs(action)
@@ -919,12 +932,13 @@ def test_tracking_error_recovers_after_the_restore(partition_runs):
 
 def test_torque_after_the_restore_stays_within_the_start_up_transient(partition_runs,
                                                                      paper_start_up_peak_nm):
-    """The peak |τ| after the restore is within PEAK_FACTOR of the run's own start-up peak
-    (the paper's ~92 N·m when the controller's first step is at t = 0).
+    """The peak |τ| after the restore is within PEAK_FACTOR of the run's own start-up peak.
+
+    The start-up peak is the paper's ~92 N·m when the controller's first step is at t = 0.
 
     What makes it so, each found by this test: the controller reads odometry and a
-    free-running plant reads commands best effort (``twmr_control.ros.node.CONTROL_QOS``). Reliable
-    readers first delivered a second of stale odometry of the braked robot in one burst
+    free-running plant reads commands best effort (``twmr_control.ros.node.CONTROL_QOS``).
+    Reliable readers first delivered a second of stale odometry of the braked robot in one burst
     and held the first commands back behind the lost zero command until Fast DDS's next
     heartbeat (0.29 s): the controller integrated on a loop that was not closed and asked
     for 1.4 to 3.5 × the start-up torque. The watchdog holds a command 0.1 s, not 0.5 s (a

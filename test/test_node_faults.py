@@ -1,6 +1,6 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Faults at the nodes' boundaries (STYLE.md, Bad input), with real nodes and DDS:
+"""Faults at the nodes' boundaries (STYLE.md, Bad input), with real nodes and DDS.
 
 - the controller drops odometry that is non-finite or not newer than the last, and counts it
   in ``~/state``;
@@ -233,9 +233,10 @@ def test_plant_refuses_a_bad_torque_command_and_keeps_waiting(rig, bad):
 
 
 def test_a_diverging_simulated_plant_stops_with_an_error(rig):
-    """A torque the RK4 cannot follow (1e300 N·m: the state overflows) ends the plant with
-    a SimulationError naming the torque and the parameter that bounds it, not NaN odometry
-    or a math domain error from deep in the integrator.
+    """A torque the RK4 cannot follow (1e300 N·m: the state overflows) ends the plant.
+
+    It ends with a SimulationError naming the torque and the parameter that bounds it, not NaN
+    odometry or a math domain error from deep in the integrator.
     """
     plant = rig.add(PlantNode(context=rig.context))
     driver = rig.add(PlantDriver(rig.context))
@@ -342,8 +343,10 @@ def test_a_valid_live_gain_change_acts_from_the_next_step(rig):
     'live',
 ])
 def test_sim_time_makes_auto_sync_wait_for_the_matching_reference(rig, when):
-    """``reference_sync: auto`` is ``exact`` under sim time: odometry without a reference of
-    its stamp waits (here up to reference_timeout_s = 60 s) and is answered once it comes.
+    """``reference_sync: auto`` is ``exact`` under sim time.
+
+    Odometry without a reference of its stamp waits (here up to reference_timeout_s = 60 s)
+    and is answered once it comes.
     """
     overrides = (LONG_TIMEOUT, Parameter('reference_timeout_s', value=60.0))
     if when == 'at-start':
@@ -365,10 +368,12 @@ def test_sim_time_makes_auto_sync_wait_for_the_matching_reference(rig, when):
 
 
 def test_exact_sync_under_a_stalled_reference_stream_still_falls_back(rig):
-    """Exact sync with the references stopped, odometry every 50 ms (well under
-    reference_timeout_s = 0.2 s): each new message replaces the one waiting (counted stale)
-    without restarting the wait, so reference_timeout_s after the first began to wait the
-    newest is answered against the latest reference carried forward.
+    """Exact sync under a stalled reference stream still falls back to the latest reference.
+
+    With the references stopped and odometry every 50 ms (well under reference_timeout_s =
+    0.2 s), each new message replaces the one waiting (counted stale) without restarting the
+    wait, so reference_timeout_s after the first began to wait the newest is answered against
+    the latest reference carried forward.
     """
     overrides = (LONG_TIMEOUT, Parameter('use_sim_time', value=True),
                  Parameter('reference_timeout_s', value=0.2))
@@ -391,9 +396,11 @@ def test_exact_sync_under_a_stalled_reference_stream_still_falls_back(rig):
 
 
 def test_odometry_waiting_at_an_odometry_timeout_is_never_computed(rig):
-    """Exact sync, reference_timeout_s (1 s) above odom_timeout_s (0.3 s): a message still
-    waiting for its reference when odometry times out is dropped, so its reference arriving
-    afterwards computes nothing: no torque after the zero command, ~/active stays False.
+    """Exact sync: a message still waiting for its reference at an odometry timeout is dropped.
+
+    Here reference_timeout_s (1 s) is above odom_timeout_s (0.3 s). The message's reference
+    arriving afterwards computes nothing: no torque after the zero command, ~/active stays
+    False.
     """
     overrides = (Parameter('odom_timeout_s', value=0.3), Parameter('use_sim_time', value=True),
                  Parameter('reference_timeout_s', value=1.0))
@@ -410,8 +417,10 @@ def test_odometry_waiting_at_an_odometry_timeout_is_never_computed(rig):
 
 
 def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):
-    """Exact sync: odometry t2 waits for R(t2); t3 comes with R(t3) and is computed; R(t2)
-    arriving afterwards must not compute t2 (a step back in time, dt < 0 in the integral).
+    """Exact sync: a waiting odometry message is never computed after a newer one.
+
+    Odometry t2 waits for R(t2); t3 comes with R(t3) and is computed; R(t2) arriving
+    afterwards must not compute t2 (a step back in time, dt < 0 in the integral).
     """
     overrides = (LONG_TIMEOUT, Parameter('use_sim_time', value=True),
                  Parameter('reference_timeout_s', value=60.0))
@@ -430,9 +439,10 @@ def test_a_waiting_odometry_message_is_never_computed_after_a_newer_one(rig):
 
 
 def test_a_live_odom_qos_change_subscribes_again_and_keeps_what_waits(rig):
-    """``odom_qos``: auto is best effort on wall time (extrapolate) and reliable under exact
-    sync; a live change makes a new reader first and takes what waits in the old one, so a
-    message published just before the change is still answered.
+    """``odom_qos``: auto is best effort on wall time (extrapolate), reliable under exact sync.
+
+    A live change makes a new reader first and takes what waits in the old one, so a message
+    published just before the change is still answered.
     """
     under_test = ControllerUnderTest(rig)
     controller, driver, stamp = under_test.controller, under_test.driver, under_test.stamp

@@ -1,6 +1,6 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The three nodes started by hand, each in its own process, as the README runs them:
+"""The three nodes started by hand, each in its own process, as the README runs them.
 
     python -m twmr_sim.plant_node --ros-args --params-file config/paper.yaml
     python -m twmr_control.path_node --ros-args --params-file config/paper.yaml
@@ -36,7 +36,8 @@ from twmr_control.ros.conversions import read_odometry
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 PAPER = ['--params-file', 'config/paper.yaml']
-NODES = ('twmr_sim.ros.plant_node', 'twmr_control.ros.path_node', 'twmr_control.ros.controller_node')
+NODES = ('twmr_sim.ros.plant_node', 'twmr_control.ros.path_node',
+         'twmr_control.ros.controller_node')
 STOP_TIMEOUT_S = 30.0
 BAD_START_TIMEOUT_S = 60.0
 RUN_TIMEOUT_S = 300.0
@@ -192,15 +193,19 @@ def test_three_processes_track_the_path_in_lockstep(ros_context, tmp_path):
 BAD_STARTS = [
     pytest.param('twmr_control.ros.controller_node', ['-p', 'gains.C1:=-1.0'], 'gains.C1',
                  id='controller-C1-negative'),
-    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'controller_node:gains.C1:=-1.0'],
+    pytest.param('twmr_control.ros.controller_node',
+                 PAPER + ['-p', 'controller_node:gains.C1:=-1.0'],
                  'gains.C1', id='controller-C1-negative-over-paper'),
-    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'controller_node:gains.C3:=0.0'],
+    pytest.param('twmr_control.ros.controller_node',
+                 PAPER + ['-p', 'controller_node:gains.C3:=0.0'],
                  'gains.C3', id='controller-C3-zero'),
     pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'gains.CC1:=3.0'], 'gains.CC1',
                  id='controller-typo'),
-    pytest.param('twmr_control.ros.controller_node', PAPER + ['-p', 'controller_node:switching:=bang'],
+    pytest.param('twmr_control.ros.controller_node',
+                 PAPER + ['-p', 'controller_node:switching:=bang'],
                  'switching', id='controller-switching-unknown'),
-    pytest.param('twmr_sim.ros.plant_node', ['-p', 'rate_hz:=0.0'], 'rate_hz', id='plant-rate-zero'),
+    pytest.param('twmr_sim.ros.plant_node', ['-p', 'rate_hz:=0.0'], 'rate_hz',
+                 id='plant-rate-zero'),
     pytest.param('twmr_sim.ros.plant_node', PAPER + ['-p', 'plant_node:rate_hz:=0.0'], 'rate_hz',
                  id='plant-rate-zero-over-paper'),
     pytest.param('twmr_sim.ros.plant_node', ['-p', 'rate_hz:=fast'], 'rate_hz',
@@ -244,8 +249,9 @@ def test_typo_in_a_parameter_file_exits_with_one_line(tmp_path):
     pytest.param(['-p', 'gains.C1:=[1.0'], 'gains.C1', id='unparsable-rule'),
 ])
 def test_unreadable_arguments_exit_without_traceback(args, parameter, tmp_path):
-    """Rcl itself logs one ``[ERROR] ... Failed to parse global arguments`` line first; the
-    node's own message must come last and name what was wrong.
+    """The node's own message must come last and name what was wrong.
+
+    Rcl itself logs one ``[ERROR] ... Failed to parse global arguments`` line first.
     """
     with children([('twmr_control.ros.controller_node', args)], tmp_path) as (child,):
         code = child.wait_for_exit(BAD_START_TIMEOUT_S)

@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The paper reproduced offline (paper §IV, NOTES §6), the ``twmr run --offline`` outputs, and
-the metrics on synthetic series whose answers are known by construction.
+"""The paper reproduced offline (paper §IV, NOTES §6) and the ``twmr run --offline`` outputs.
+
+Also the metrics on synthetic series whose answers are known by construction.
 
 Each full 245.66 s simulation runs once per module (module-scoped fixtures).
 """
@@ -69,8 +70,9 @@ def test_linear_velocity_near_50_mm_s(metrics):
 
 
 def test_start_up_peaks(metrics):
-    """NOTES §6: v_d(0) ≈ 0.55 m/s gives a speed peak near 0.34 m/s and a left-wheel torque
-    peak near 92 N·m.
+    """The start-up peaks of NOTES §6, from v_d(0) ≈ 0.55 m/s.
+
+    A speed peak near 0.34 m/s and a left-wheel torque peak near 92 N·m.
     """
     assert 320.0 <= metrics['v_peak_mm_s'] <= 360.0
     assert 85.0 <= metrics['torque_peak_nm'][1] <= 100.0
@@ -148,8 +150,10 @@ def test_cli_run_matches_the_metrics_of_its_timeseries(cli_run):
 # --- metrics on synthetic series --------------------------------------------------------------
 
 def synthetic_run():
-    """20 s at 100 Hz on a straight reference along x, robot heading 0, so e1 = x_r − x and
-    e2 = y_r − y: |e| = 2 cm until 3 s, 5 mm until 6 s, then (0.3, 0.4) mm = 0.5 mm.
+    """20 s at 100 Hz on a straight reference along x, robot heading 0.
+
+    So e1 = x_r − x and e2 = y_r − y: |e| = 2 cm until 3 s, 5 mm until 6 s, then
+    (0.3, 0.4) mm = 0.5 mm.
     """
     t = np.arange(2001) * 0.01
     x_r, y_r, phi_r = 0.05 * t, np.zeros_like(t), np.zeros_like(t)
@@ -185,8 +189,9 @@ def test_metrics_known_by_construction():
 
 
 def test_metrics_heading_rms_and_frame():
-    """A heading error of 0.7° everywhere and a robot turned 90°: e1, e2 are in its frame;
-    each of |e1|, |e2| < 1 mm is inside the 1 mm band, the heading is outside 0.5°.
+    """A heading error of 0.7° everywhere and a robot turned 90°: e1, e2 are in its frame.
+
+    Each of |e1|, |e2| < 1 mm is inside the 1 mm band, the heading is outside 0.5°.
     """
     t = np.arange(2001) * 0.01
     zeros = np.zeros_like(t)

@@ -1,8 +1,10 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""``path_node`` on its own, with real DDS: the reference it publishes on wall time is
-``Trajectory.sample`` of its trajectory time, and that time is held while the controller
-reports no odometry (``controller_node/active`` False) and goes on from there on True.
+"""``path_node`` on its own, with real DDS.
+
+The reference it publishes on wall time is ``Trajectory.sample`` of its trajectory time, and
+that time is held while the controller reports no odometry (``controller_node/active``
+False) and goes on from there on True.
 
 ``TrajectoryClock``, the pure part, is checked first.
 """

@@ -71,7 +71,8 @@ def test_control_step_returns_finite_limited_torques(config, steps):
     t = 0.0
     for dt, sample in steps:
         t += dt
-        output = control_step(state, config, t, Measurement(*sample[:5]), ReferencePoint(*sample[5:]))
+        output = control_step(state, config, t, Measurement(*sample[:5]),
+                              ReferencePoint(*sample[5:]))
         assert all(math.isfinite(value) for value in output[:13]), output
         if config.torque_limit_nm > 0.0:
             limit = config.torque_limit_nm

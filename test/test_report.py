@@ -1,7 +1,9 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""A recorded ``twmr run`` (real ROS graph, real bag): independent readers, the report,
-replay regression, and the report's errors on bags that cannot give it what it needs.
+"""A recorded ``twmr run`` (real ROS graph, real bag) and what reads it.
+
+Independent readers, the report, replay regression, and the report's errors on bags that
+cannot give it what it needs.
 """
 from __future__ import annotations
 
@@ -190,8 +192,10 @@ def test_report_refuses_empty_truncated_and_missing_bags(recorded_run: Path, tmp
 
 
 def test_report_opens_the_bag_of_a_run_killed_with_sigkill(tmp_path: Path) -> None:
-    """``twmr run`` killed mid-run: its bag (no metadata.yaml, MCAP without summary) still
-    gives a report of everything flushed before the kill.
+    """The bag of a ``twmr run`` killed mid-run still gives a report.
+
+    The bag has no metadata.yaml and an MCAP without summary; the report has everything
+    flushed before the kill.
     """
     import os
     import signal

@@ -91,7 +91,8 @@ def test_scenario_carries_faults_and_watchdog():
     ('plant_node.brake_torque_nm=0.0', r'plant_node\.brake_torque_nm: expected a value > 0'),
     ('plant_node.odom_dropout=1.5', r'plant_node\.odom_dropout: expected a value <= 1'),
     ('plant_node.odom_noise.position_m=-1.0', r'plant_node\.odom_noise\.position_m'),
-    ('plant_node.odom_noise.velocity=1.0', r'plant_node: expected .*, got unknown parameter\(s\) odom_noise\.velocity'),
+    ('plant_node.odom_noise.velocity=1.0',
+     r'plant_node: expected .*, got unknown parameter\(s\) odom_noise\.velocity'),
     ('plant_node.seed=1.5', r'plant_node\.seed: expected an integer'),
     ('plant_node.odom_latency_s=.nan', r'plant_node\.odom_latency_s: expected a finite'),
 ])

@@ -79,8 +79,10 @@ def spec_document(**changes):
 
 @pytest.fixture(params=['compiled', 'numpy'])
 def plant_path(request, monkeypatch):
-    """The batch engine's plant: numba's compiled kernel (skipped where numba is not
-    installed), or the numpy fallback of ``integrate_hold``.
+    """The batch engine's plant: numba's compiled kernel, or the numpy fallback.
+
+    The compiled kernel is skipped where numba is not installed; the fallback is
+    ``integrate_hold``'s.
     """
     from twmr_sim.batch import kernels
     if request.param == 'numpy':
@@ -138,8 +140,10 @@ def test_sweep_variants_equal_single_offline_runs(robustness_sweep):
 
 
 def test_batch_of_mixed_structures_equals_single_runs(plant_path):
-    """Variants that cannot share a batch (law, switching, torque limit, disturbance kind)
-    are grouped; with either plant, each equals its single run.
+    """Variants that cannot share a batch are grouped; with either plant, each equals its run.
+
+    What keeps variants out of one batch: law, switching, torque limit, disturbance kind. Each
+    variant equals its single run.
     """
     overrides = [[], ['controller_node.switching=tanh'],
                  ['controller_node.torque_limit_nm=60.0', 'plant_node.torque_limit_nm=60.0'],

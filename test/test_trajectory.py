@@ -49,7 +49,9 @@ def test_paper_path_length_and_duration(paper_path):
 
 
 def test_paper_path_end_pose_by_hand(paper_path):
-    """(0.25, 0.4, 0) → line 2 → (2.25, 0.4, 0) → left arc R 2 about (2.25, 2.4) →
+    """The paper path's end pose, worked out by hand segment by segment.
+
+    (0.25, 0.4, 0) → line 2 → (2.25, 0.4, 0) → left arc R 2 about (2.25, 2.4) →
     (4.25, 2.4, π/2) → line 2 → (4.25, 4.4, π/2) → left arc R 2 about (2.25, 4.4) →
     (2.25, 6.4, π) → line 2 → (0.25, 6.4, π).
     """
@@ -186,8 +188,10 @@ def test_wrap_angle_random_range_and_period():
 
 
 def test_wrap_angle_range_at_float_boundaries():
-    """(−π, π] holds in floating point too, for angles one ulp either side of ±π and for odd
-    multiples of π a heading may accumulate to (NOTES §2: e3 wrapped to (−π, π]).
+    """The range (−π, π] holds in floating point too (NOTES §2: e3 wrapped to (−π, π]).
+
+    Checked for angles one ulp either side of ±π and for odd multiples of π a heading may
+    accumulate to.
     """
     angles = [np.nextafter(math.pi, 4.0), np.nextafter(math.pi, 0.0),
               np.nextafter(-math.pi, -4.0), np.nextafter(-math.pi, 0.0)]

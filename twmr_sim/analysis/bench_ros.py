@@ -1,7 +1,9 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The ROS measurements of ``twmr bench``: in-process and cross-process lockstep, the bare
-rclpy hop rate, odometry-to-torque latency and the recorder (rclpy imported when run).
+"""The ROS measurements of ``twmr bench`` (rclpy imported when run).
+
+In-process and cross-process lockstep, the bare rclpy hop rate, odometry-to-torque latency
+and the recorder.
 """
 from __future__ import annotations
 
@@ -87,8 +89,9 @@ def bare_hop_rate(kind: str, round_trips: int) -> float:
 
 
 def graph_hops_per_step(graph: Any) -> int:
-    """Message deliveries per control period in an ``InProcessGraph``: for each topic
-    published once a step, its matched subscriptions.
+    """Message deliveries per control period in an ``InProcessGraph``.
+
+    For each topic published once a step, its matched subscriptions.
     """
     plant, path, controller = graph.plant, graph.path, graph.controller
     publishers = [plant._clock_pub, plant._odom_pub, plant._truth_pub, plant._joints_pub,
@@ -97,8 +100,10 @@ def graph_hops_per_step(graph: Any) -> int:
 
 
 def bench_in_process(kind: str, duration_s: float, repeats: int, round_trips: int) -> List[Row]:
-    """The in-process lockstep graph: steps/s, real-time factor, the bare hop rate in the same
-    kind of executor, and the fraction of the hop limit (hop rate / hops per step) reached.
+    """The in-process lockstep graph: steps/s, real-time factor, hop rate, hop limit reached.
+
+    The bare hop rate is measured in the same kind of executor; the fraction of the hop limit
+    reached is hop rate / hops per step.
 
     Args:
         kind: The executor, ``single`` or ``events``.

@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""``twmr replay-check``: a recorded run's odometry through a fresh controller, compared with
-the torques the controller recorded.
+"""``twmr replay-check``: a recorded run's odometry through a fresh controller.
+
+The fresh controller's torques are compared with the torques the controller recorded.
 """
 from __future__ import annotations
 

@@ -27,6 +27,7 @@ COMMAND_MODULES = (
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``twmr`` parser, with the sub-commands of every module of this build."""
     parser = argparse.ArgumentParser(
         prog='twmr', description='KC + ISMC torque-level tracking for a two-wheeled robot.')
     subparsers = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    """The ``twmr`` executable: run the sub-command of ``argv``; returns the exit code."""
     args = build_parser().parse_args(argv)
     try:
         return int(args.handler(args) or 0)

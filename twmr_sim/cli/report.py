@@ -1,7 +1,8 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""``twmr report`` and ``twmr replay-check``: the command line of ``twmr_sim.analysis``'s
-report and replay.
+"""The command line of ``twmr_sim.analysis``'s report and replay.
+
+The sub-commands ``twmr report`` and ``twmr replay-check``.
 """
 from __future__ import annotations
 

@@ -13,8 +13,9 @@ from twmr_sim.offline.scenario import Scenario
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the options every simulating command shares (--config, --scenario, --duration,
-    --switching, --set).
+    """Add the options every simulating command shares.
+
+    The options: --config, --scenario, --duration, --switching, --set.
     """
     parser.add_argument('--config', type=Path, default=None,
                         help='ROS 2 parameter file (default: the installed config/paper.yaml)')

@@ -1,12 +1,13 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Run metrics from a time series on the true state: one function for the offline runner,
-the ROS run and ``twmr report``.
+"""Run metrics from a time series on the true state.
+
+One function for the offline runner, the ROS run and ``twmr report``.
 """
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
@@ -42,7 +43,7 @@ def settling_time(t: np.ndarray, e1: np.ndarray, e2: np.ndarray, e3: np.ndarray,
     return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
 
 
-def _pair(values: np.ndarray) -> list:
+def _pair(values: np.ndarray) -> List[float]:
     """The two wheels' values as ``[right, left]`` floats."""
     return [float(values[0]), float(values[1])]
 

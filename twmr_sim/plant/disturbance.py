@@ -51,7 +51,11 @@ class Disturbance(NamedTuple):
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any],
                      prefix: str = 'disturbance') -> 'Disturbance':
-        """Build from parameters ``kind``, ``offset``, ``amplitude``, ``frequency_hz``, …"""
+        """Build from parameters named as the fields (absent: the default, unknown: refused).
+
+        The fields: ``kind``, ``offset``, ``amplitude``, ``frequency_hz``, ``phase_rad``,
+        ``step``, ``step_time_s``.
+        """
         kind = choice(f'{prefix}.kind', values.get('kind', 'none'), KINDS)
         known = set(cls._fields)
         unknown = sorted(set(values) - known)

@@ -23,8 +23,9 @@ from twmr_control.core.robot import RobotParameters
 
 
 class PlantCoefficients(NamedTuple):
-    """Constant matrices of ż = A τ − f − ω C z − F z (module docstring), plus b, r for the
-    wheel-angle kinematics.
+    """Constant matrices of ż = A τ − f − ω C z − F z (module docstring).
+
+    Also b, r for the wheel-angle kinematics.
     """
 
     A: Mat2

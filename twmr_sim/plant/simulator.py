@@ -51,6 +51,7 @@ class PlantConfig:
 
     @property
     def step_ns(self) -> int:
+        """Plant step [ns]: 1 / rate_hz, rounded to whole nanoseconds."""
         return round(NS_PER_S / self.rate_hz)
 
 
@@ -69,6 +70,7 @@ class Plant:
         self.reset()
 
     def reset(self) -> None:
+        """Back to the initial pose at rest, at t = 0, with zero applied torque."""
         pose = self.config.initial_pose
         self.state: State = (pose.x, pose.y, pose.phi, 0.0, 0.0, 0.0, 0.0)
         self.t_ns = 0
@@ -102,9 +104,11 @@ class Plant:
         return self.state
 
     def _integrate(self, tau_r: float, tau_l: float, step_ns: int, substeps: int) -> None:
-        """``integrate_hold`` from the current state and time; refuses a state that is no
-        longer finite (huge torques make RK4 overflow, and cos(±inf) fails) with an error
-        that says when and under which torque, instead of carrying NaN on.
+        """``integrate_hold`` from the current state and time, refusing a non-finite state.
+
+        A state that is no longer finite (huge torques make RK4 overflow, and cos(±inf) fails)
+        is refused with an error that says when and under which torque, instead of carrying
+        NaN on.
         """
         duration_s = step_ns * substeps * 1e-9
         try:

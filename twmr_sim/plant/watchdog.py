@@ -23,13 +23,8 @@ class WatchdogConfig:
 
     Attributes:
         command_timeout_s: how long [s] the last command is held; 0 = forever (no watchdog).
-            Rounded up to whole plant steps. The default, 0.1 s = ten periods of the paper's
-            100 Hz controller, bounds what one held command does: the paper's sign()
-            switching leaves ±15 N·m in a tracking command, which held for T changes the
-            wheel speeds by M̄⁻¹ τ T (M̄'s eigenvalues 0.50 and 2.14 kg·m²) and the travel by
-            half that times T. Measured in the network-partition test, the held command
-            (15.5, −4.7) N·m took a wheel from ~0.3 to 0.93 rad/s in 0.1 s, and to 4.1 rad/s
-            in 0.3 s; at the former default, 0.5 s, the robot had moved up to 0.15 m.
+            Rounded up to whole plant steps. Default 0.1 s, ten periods of the paper's 100 Hz
+            controller.
         timeout_action: ``brake`` (default) or ``zero`` torque after the timeout.
         brake_torque_nm: largest braking torque per wheel [N·m] (``brake``).
     """
@@ -41,9 +36,10 @@ class WatchdogConfig:
 
 def check_command_timeout(config: WatchdogConfig, control_period_ns: int,
                           prefix: str = 'plant_node') -> None:
-    """A timeout shorter than the control period would expire between two commands of a
-    healthy controller: refused, naming the parameter (its default is set in seconds, so
-    below 1 / command_timeout_s Hz it must be set).
+    """Refuse a command timeout shorter than the control period, naming the parameter.
+
+    Such a timeout would expire between two commands of a healthy controller. Its default is
+    set in seconds, so below 1 / command_timeout_s Hz it must be set.
     """
     if 0.0 < config.command_timeout_s * NS_PER_S < control_period_ns:
         raise ParameterError(

@@ -1,11 +1,11 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""``twmr run`` through ROS: plant, path and controller nodes (and a recorder) in one process
-on one executor, lockstep on sim time.
+"""``twmr run`` through ROS: the nodes in one process on one executor, lockstep on sim time.
 
-The nodes are the classes ``ros2 run`` starts and exchange real DDS messages. The time series
-comes from the nodes' in-process observers (true state from the plant, S from the controller)
-through the offline runner's ``timeseries_row`` and metrics.
+The nodes: plant, path and controller (and a recorder). They are the classes ``ros2 run``
+starts and exchange real DDS messages. The time series comes from the nodes' in-process
+observers (true state from the plant, S from the controller) through the offline runner's
+``timeseries_row`` and metrics.
 """
 from __future__ import annotations
 

@@ -1,7 +1,9 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""``plant_node``: the simulated robot. Integrates ``Plant`` and publishes what a robot
-driver would, plus the truth and the simulation clock.
+"""``plant_node``: the simulated robot.
+
+Integrates ``Plant`` and publishes what a robot driver would, plus the truth and the
+simulation clock.
 
 Topics (relative names):
     wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m]
@@ -12,15 +14,7 @@ Topics (relative names):
     joint_states (sensor_msgs/JointState, out)  right/left_wheel_joint: angle, speed, torque
     /clock (rosgraph_msgs/Clock, out)      sim time
 
-Lockstep (default): publish the state at t_k, wait for exactly one torque reply, integrate to
-t_(k+1), repeat — deterministic and as fast as the graph allows. It starts once ``odom`` has
-a subscriber and ``wheel_torques`` a publisher, never advances on its own, and says so once a
-second while it waits. When no odometry goes out at t_k (dropped, or not yet old enough for
-the latency) no reply can come, so it advances at once. Free-running: steps on a steady timer at
-``real_time_factor`` and reads ``wheel_torques`` best effort (``twmr_control.ros.node.CONTROL_QOS``): a
-motor driver applies the newest command, never a late one. In both modes the motor driver's
-``CommandWatchdog`` holds the last command for ``command_timeout_s`` of sim time, then applies
-``timeout_action`` (``brake`` to standstill with at most ``brake_torque_nm``, or ``zero``).
+Lockstep and free-running modes, the watchdog: README, 'The ROS 2 graph'.
 """
 from __future__ import annotations
 
@@ -63,7 +57,8 @@ class PlantNode(TwmrNode):
         self._period_ns = period_ns(flat['control_rate_hz'], f'{name}.control_rate_hz')
         if self._period_ns % self.plant.config.step_ns:
             raise ParameterError(f'{name}.control_rate_hz: expected a control period of a whole '
-                                 f'number of plant steps (rate_hz), got {flat["control_rate_hz"]:g}')
+                                 f'number of plant steps (rate_hz), got '
+                                 f'{flat["control_rate_hz"]:g}')
         watchdog = watchdog_config_from_parameters(flat, name)
         check_command_timeout(watchdog, self._period_ns, name)
         self.watchdog = CommandWatchdog(self.plant, watchdog)
@@ -143,9 +138,10 @@ class PlantNode(TwmrNode):
         return True
 
     def _step(self, command: Optional[Tuple[float, float]]) -> bool:
-        """Take ``command`` (None: none arrived), report the torque in force from now,
-        advance one control period under the watchdog and publish; True when odometry went
-        out (so a reply is due).
+        """Advance one control period; True when odometry went out (so a reply is due).
+
+        Take ``command`` (None: none arrived), report the torque in force from now, advance
+        one control period under the watchdog and publish.
         """
         if command is not None:
             self.watchdog.command(*command)
@@ -221,6 +217,7 @@ class PlantNode(TwmrNode):
 
 
 def main(args: Optional[List[str]] = None) -> int:
+    """The ``plant_node`` executable (``twmr_control.ros.node.run_node``)."""
     return run_node(PlantNode, args)
 
 
