@@ -22,8 +22,9 @@ from twmr_control.core.validation import integer
 from twmr_sim.batch.online_metrics import OnlineMetrics
 from twmr_sim.batch.plant import plant_hold
 from twmr_sim.batch.stacking import stack_controllers, stack_disturbances, stack_plant_coefficients
-from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
+from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
+from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS
 
 DEFAULT_CHUNK = 1000
 # Seconds per nanosecond, the literal 1e-9 exactly: multiplied, as ``Plant.t`` does, so that
