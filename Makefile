@@ -24,8 +24,8 @@ paper: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q test
 
-lint: $(STAMP)
-	$(VENV)/bin/ruff check --line-length 99 --select E,F,W --ignore E741 twmr_sim twmr_control test
+lint: $(STAMP)   # also part of `make test` (test/test_lint.py)
+	$(PY) -m pytest -q test/test_lint.py test/test_layout.py
 
 bench: $(STAMP)
 	$(VENV)/bin/twmr bench
