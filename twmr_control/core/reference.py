@@ -10,9 +10,8 @@ from __future__ import annotations
 import math
 from typing import Dict, Optional, Tuple
 
+from twmr_control.core.time import NS_PER_S
 from twmr_control.core.trajectory import ReferencePoint
-
-NS_PER_S = 1_000_000_000
 
 
 def carry_forward(reference: ReferencePoint, dt: float) -> ReferencePoint:

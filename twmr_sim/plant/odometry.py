@@ -36,6 +36,7 @@ from typing import Any, Deque, Mapping, Optional, Tuple
 
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.robot import RobotParameters
+from twmr_control.core.time import NS_PER_S
 from twmr_sim.plant.dynamics import State
 from twmr_sim.plant.parameters import plant_parameters
 
@@ -125,7 +126,7 @@ class OdometryChannel:
             raise ParameterError(f'control period: expected > 0 ns, got {control_period_ns}')
         self.faults = faults
         self.control_period_ns = int(control_period_ns)
-        self.latency_periods = int(faults.latency_s * 1e9 / control_period_ns + 0.5)
+        self.latency_periods = int(faults.latency_s * NS_PER_S / control_period_ns + 0.5)
         self.latency_ns = self.latency_periods * self.control_period_ns
         # T⁻¹ n for n = σ_η [g_r, g_l]: v += r/2 (n_r + n_l), ω += r/(2b) (n_r − n_l)
         self._v_gain = 0.5 * robot.r * faults.wheel_speed_sigma_rad_s
