@@ -58,13 +58,14 @@ def child_env(log_dir: Path) -> Dict[str, str]:
 class Child:
     """One node process; stdout and stderr go to files (a full pipe would block it)."""
 
-    def __init__(self, module: str, args: Sequence[str], folder: Path) -> None:
+    def __init__(self, module: str, args: Sequence[str], folder: Path,
+                 options: Sequence[str] = ()) -> None:
         folder.mkdir(parents=True, exist_ok=True)
         self.name = module
         self._out = open(folder / f'{module}.stdout', 'w+')
         self._err = open(folder / f'{module}.stderr', 'w+')
         self.process = subprocess.Popen(
-            [sys.executable, '-m', module, '--ros-args', *args], cwd=PROJECT_ROOT,
+            [sys.executable, '-m', module, *options, '--ros-args', *args], cwd=PROJECT_ROOT,
             env=child_env(folder / 'log'), stdout=self._out, stderr=self._err, text=True)
 
     @property
@@ -260,3 +261,55 @@ def test_unreadable_arguments_exit_without_traceback(args, parameter, tmp_path):
     assert code != 0
     assert 'Traceback' not in stderr, stderr
     assert lines and parameter in lines[-1], stderr
+
+
+# --- executors and signals ------------------------------------------------------------------
+
+NODE_NAMES = {'twmr_sim.ros.plant_node': 'plant_node',
+              'twmr_control.ros.path_node': 'path_node',
+              'twmr_control.ros.controller_node': 'controller_node'}
+
+
+def wait_until_in_graph(context, name: str, child: Child) -> None:
+    """Until a node called ``name`` is in the ROS graph (the process has built its node)."""
+    from rclpy.node import Node
+    watcher = Node('signal_test_watcher', context=context)
+    try:
+        deadline = time.monotonic() + BAD_START_TIMEOUT_S
+        while name not in watcher.get_node_names():
+            assert child.process.poll() is None, f'{name} exited early:\n{child.stderr}'
+            assert time.monotonic() < deadline, f'{name} not in the graph:\n{child.stderr}'
+            time.sleep(0.1)
+    finally:
+        watcher.destroy_node()
+
+
+@pytest.mark.parametrize('executor', [
+    pytest.param([], id='events-by-default'),
+    pytest.param(['--executor', 'single'], id='single'),
+])
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+@pytest.mark.parametrize('module', NODES)
+def test_every_node_exits_0_on_a_signal(module, signum, executor, ros_context, tmp_path):
+    """Every executable, on either executor, ends cleanly on SIGINT and SIGTERM: exit 0."""
+    child = Child(module, PAPER + ['-p', 'use_sim_time:=false'], tmp_path, executor)
+    try:
+        wait_until_in_graph(ros_context, NODE_NAMES[module], child)
+        child.process.send_signal(signum)
+        code = child.wait_for_exit(STOP_TIMEOUT_S)
+        stderr = child.stderr
+    finally:
+        child.stop()
+    assert code == 0, stderr
+    assert 'Traceback' not in stderr, stderr
+
+
+def test_an_unknown_executor_exits_1_with_one_line(tmp_path):
+    child = Child('twmr_control.ros.controller_node', PAPER, tmp_path, ['--executor', 'fast'])
+    try:
+        code = child.wait_for_exit(BAD_START_TIMEOUT_S)
+        lines = [line for line in child.stderr.splitlines() if line.strip()]
+    finally:
+        child.stop()
+    assert code == 1
+    assert len(lines) == 1 and '--executor' in lines[0] and "'fast'" in lines[0], lines

@@ -3,6 +3,8 @@
 """What every node shares: QoS profiles, parameter declaration from one table, and ``main()``."""
 from __future__ import annotations
 
+import argparse
+import functools
 import math
 import signal
 import sys
@@ -28,6 +30,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 
 from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.core.parameters import (
@@ -37,6 +40,7 @@ from twmr_control.core.parameters import (
     read_parameter_file,
 )
 from twmr_control.core.schema import FROM_CONFIG, IMPLICIT, Param, Schema
+from twmr_control.ros import EXECUTORS
 
 RCLError = rclpy_implementation.RCLError
 
@@ -225,24 +229,67 @@ class StopFlag:
 
 
 
-def spin(node: Node, stop: StopFlag) -> None:
-    """Spin ``node`` on a SingleThreadedExecutor until ``stop`` or shutdown."""
-    executor = SingleThreadedExecutor(context=node.context)
-    executor.add_node(node)
+# An EventsExecutor can miss the wake-up of a message queued before it waits; a bounded wait
+# makes it look again. Bounded waits also let a loop check its stop flag.
+SPIN_TIMEOUT_S = 0.5
+
+
+def make_executor(kind: str, context: Any) -> Any:
+    """An rclpy executor: ``events`` (rclpy's EventsExecutor) or ``single``.
+
+    Args:
+        kind: One of ``EXECUTORS``.
+        context: The rclpy context it serves.
+
+    Raises:
+        ParameterError: ``kind`` is not one of ``EXECUTORS``.
+    """
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    raise ParameterError(f'--executor: expected one of {", ".join(EXECUTORS)}, got {kind!r}')
+
+
+def spin(node: Node, stop: StopFlag, executor: str = EXECUTORS[0]) -> None:
+    """Spin ``node`` until ``stop`` or shutdown.
+
+    Args:
+        node: The node.
+        stop: Checked at least every ``SPIN_TIMEOUT_S``.
+        executor: One of ``EXECUTORS``.
+    """
+    spinner = make_executor(executor, node.context)
+    spinner.add_node(node)
     try:
         while not stop.is_set() and node.context.ok():
-            executor.spin_once()
+            spinner.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     finally:
-        executor.shutdown()
+        spinner.shutdown()
+
+
+def _executor_argument(args: Sequence[str]) -> str:
+    """``--executor KIND`` among the non-ROS arguments (default: the first of EXECUTORS)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument('--executor', default=EXECUTORS[0])
+    known, _ = parser.parse_known_args(list(args)[1:])
+    kind = str(known.executor)
+    if kind not in EXECUTORS:
+        raise ParameterError(f'--executor: expected one of {", ".join(EXECUTORS)}, got '
+                             f'{kind!r}')
+    return kind
 
 
 def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
-             run: Callable[[Node, StopFlag], None] = spin) -> int:
+             run: Optional[Callable[[Node, StopFlag], None]] = None) -> int:
     """The ``main()`` of every node executable: init, build the node, run it, shut down.
 
     Args:
         factory: Builds the node; a ``TwmrError`` (bad parameters) ends with exit code 1.
-        args: Command-line arguments (default: ``sys.argv``), ``--ros-args`` included.
+        args: Command-line arguments (default: ``sys.argv``), ``--ros-args`` included;
+            ``--executor single`` (before ``--ros-args``) spins on a SingleThreadedExecutor
+            instead of the default EventsExecutor.
         run: What the process does with the node, until ``stop`` is set (default: spin).
 
     Returns:
@@ -257,11 +304,20 @@ def run_node(factory: Callable[[], Node], args: Optional[Sequence[str]] = None,
     stop = StopFlag()
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, stop)
+    argv = sys.argv if args is None else list(args)
     try:
-        rclpy.init(args=sys.argv if args is None else list(args))
+        rclpy.init(args=argv)
+        executor = _executor_argument(remove_ros_args(argv))
     except RCLError as exc:  # e.g. a missing --params-file or a malformed -p rule
         print(f'error: {str(exc).splitlines()[0]}', file=sys.stderr)
+        rclpy.try_shutdown()
         return 1
+    except ParameterError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 1
+    if run is None:
+        run = functools.partial(spin, executor=executor)
     node: Optional[Node] = None
     try:
         try:

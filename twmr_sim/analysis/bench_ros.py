@@ -23,15 +23,6 @@ from twmr_sim.analysis.bench_table import Row, summary_row
 from twmr_sim.offline.scenario import Scenario
 
 
-def _executor(kind: str, context: Any) -> Any:
-    """A SingleThreadedExecutor (``single``) or an EventsExecutor (``events``) in ``context``."""
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor(context=context)
-
-
 def bare_hop_rate(kind: str, round_trips: int) -> float:
     """The bare rclpy hop rate: a ping-pong between two nodes of one process on one executor.
 
@@ -66,7 +57,8 @@ def bare_hop_rate(kind: str, round_trips: int) -> float:
         # Spin as the graph does: untimed waits (a timed wait builds a timer each time), woken
         # once a second by a steady timer so that a lost message cannot hang the bench.
         ping.create_timer(1.0, lambda: None, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        executor = _executor(kind, context)
+        from twmr_control.ros.node import make_executor
+        executor = make_executor(kind, context)
         executor.add_node(ping)
         executor.add_node(pong)
         deadline = time.monotonic() + 30.0
@@ -208,7 +200,8 @@ def bench_cross_process(window_s: float, repeats: int) -> List[Row]:
             node.create_subscription(
                 Clock, '/clock', on_clock,
                 QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
-            executor = _executor('single', context)
+            from twmr_control.ros.node import make_executor
+            executor = make_executor('events', context)  # the lightest observer
             executor.add_node(node)
             deadline = time.monotonic() + 60.0
             while latest[0] < NS_PER_S and time.monotonic() < deadline:  # warm up 1 s
@@ -273,7 +266,8 @@ def bench_latency(samples: int) -> List[Row]:
 
         node.create_subscription(Float64MultiArray, 'controller_node/state', on_state,
                                  reliable)
-        executor = _executor('single', context)
+        from twmr_control.ros.node import make_executor
+        executor = make_executor('events', context)  # a driver on the default executor
         executor.add_node(node)
         deadline = time.monotonic() + 60.0
         while (odom_pub.get_subscription_count() < 1 or reference_pub.get_subscription_count()
@@ -299,7 +293,7 @@ def bench_latency(samples: int) -> List[Row]:
         node.create_timer(0.01, publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
         deadline = time.monotonic() + 0.05 * (samples + 20) + 30.0
         while len(latencies) < samples + 20 and time.monotonic() < deadline:
-            executor.spin_once()
+            executor.spin_once(timeout_sec=0.5)
         executor.shutdown()
         node.destroy_node()
     finally:
@@ -346,7 +340,8 @@ def bench_recorder(messages: int, repeats: int) -> List[Row]:
                 depth=1000, reliability=ReliabilityPolicy.RELIABLE))
             recorder = RecorderNode(['bench_recorder'], output=folder / 'bag', context=context,
                                     qos_event_warnings=False)
-            executor = _executor('single', context)
+            from twmr_control.ros.node import make_executor
+            executor = make_executor('single', context)
             executor.add_node(node)
             executor.add_node(recorder)
             recorder.wait_until_ready(executor, timeout_sec=30.0)

@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any, Dict, List
 
+from twmr_control.ros import EXECUTORS
 from twmr_sim.offline.outputs import default_run_dir, write_run
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
@@ -97,7 +98,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
                         help='output folder (default: runs/<time>-<mode>)')
     parser.add_argument('--no-bag', action='store_true', help='ROS mode: do not record a bag')
-    parser.add_argument('--executor', choices=('single', 'events'), default='single',
-                        help='ROS mode: SingleThreadedExecutor (default) or the experimental '
-                             'EventsExecutor')
+    parser.add_argument('--executor', choices=EXECUTORS, default=EXECUTORS[0],
+                        help="ROS mode: rclpy's EventsExecutor (events, the default) or the "
+                             'SingleThreadedExecutor (single)')
     parser.set_defaults(handler=handle_run)

@@ -21,7 +21,6 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -29,7 +28,9 @@ from twmr_control.core.controller import ControlOutput
 from twmr_control.core.errors import TwmrError
 from twmr_control.core.parameters import node_parameters
 from twmr_control.core.trajectory import ReferencePoint, Trajectory
+from twmr_control.ros import EXECUTORS
 from twmr_control.ros.controller_node import ControllerNode
+from twmr_control.ros.node import make_executor, SPIN_TIMEOUT_S
 from twmr_control.ros.path_node import PathNode
 from twmr_sim.offline.outputs import staged_output, write_run_files
 from twmr_sim.offline.runner import fault_counts, RunResult
@@ -95,7 +96,7 @@ class InProcessGraph:
         namespace: Namespace of the three nodes.
     """
 
-    def __init__(self, scenario: Scenario, context: Context, executor: str = 'single',
+    def __init__(self, scenario: Scenario, context: Context, executor: str = EXECUTORS[0],
                  namespace: str = '') -> None:
         self.scenario = scenario
         sim = {'use_sim_time': True}
@@ -111,11 +112,7 @@ class InProcessGraph:
             **common)
         self.nodes: List[Node] = [self.plant, self.path, self.controller]
         self.kind = executor
-        if executor == 'events':
-            from rclpy.experimental import EventsExecutor
-            self.executor: Any = EventsExecutor(context=context)
-        else:
-            self.executor = SingleThreadedExecutor(context=context)
+        self.executor: Any = make_executor(executor, context)
         self.monitor = RunMonitor(scenario.trajectory)
         self.plant.step_listeners.append(self.monitor.on_step)
         self.controller.output_listeners.append(self.monitor.on_output)
@@ -196,7 +193,7 @@ class InProcessGraph:
         monitor = self.monitor
         spin_once = self.executor.spin_once
         if self.kind == 'events':  # it can miss a wake-up for a message already queued
-            spin_once = functools.partial(spin_once, timeout_sec=1.0)
+            spin_once = functools.partial(spin_once, timeout_sec=SPIN_TIMEOUT_S)
         plant = self.plant
         while not plant.done:
             # No timeout: rclpy builds a timer per timed wait. The plant's 1 s steady timer
@@ -228,7 +225,7 @@ class InProcessGraph:
             node.destroy_node()
 
 
-def run_graph(scenario: Scenario, executor: str = 'single',
+def run_graph(scenario: Scenario, executor: str = EXECUTORS[0],
               bag: Optional[Path] = None) -> RunResult:
     """Run ``scenario`` through the ROS graph in a private rclpy context.
 
@@ -264,7 +261,7 @@ def run_graph(scenario: Scenario, executor: str = 'single',
 
 
 def run_ros(scenario: Scenario, out: Path, record: bool = True,
-            executor: str = 'single') -> Dict[str, Any]:
+            executor: str = EXECUTORS[0]) -> Dict[str, Any]:
     """``twmr run`` through ROS: run, then write the run folder (``write_run_files``, bag/).
 
     Args:
