@@ -35,7 +35,7 @@ setup(
         ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'mcap>=1.6,<2',
-                      'matplotlib'],
+                      'matplotlib', 'tqdm~=4.70.1'],  # tqdm: the long commands' progress bars
     extras_require={
         'wheels': JAZZY_WHEELS,
         'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',

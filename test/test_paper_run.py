@@ -11,11 +11,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 
 import numpy as np
 import pytest
 
 from twmr_sim.cli import main as cli
+from twmr_sim.cli.run import summary
 from twmr_sim.offline.metrics import compute_metrics, settling_time
 from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
@@ -97,6 +99,19 @@ def cli_run(tmp_path_factory):
     out = tmp_path_factory.mktemp('cli') / 'r'
     code = cli.main(['run', '--offline', '--out', str(out), '--duration', '20'])
     return code, out
+
+
+def test_cli_run_summary_is_rounded(tmp_path, capsys):
+    code = cli.main(['run', '--offline', '--out', str(tmp_path / 'r'), '--duration', '20'])
+    captured = capsys.readouterr()
+    assert code == 0 and captured.err == ''  # not a terminal: no progress bar
+    assert re.match(r'settling 1cm/1deg 3\.94 s, 1mm/0\.5deg 4\.72 s; error RMS \d\.\d{3} mm; '
+                    r'v mean \d+\.\d\d mm/s \(std \d+\.\d{3}\); \d+x real time\n',
+                    captured.out)
+    assert summary({'settling_time_s': {'1cm_1deg': None, '1mm_0.5deg': None},
+                    'error_rms_mm': None, 'v_mean_mm_s': None, 'v_std_mm_s': None,
+                    'real_time_factor': None}).startswith(
+        'settling 1cm/1deg not settled, 1mm/0.5deg not settled; error RMS n/a mm')
 
 
 def test_cli_run_exit_code_and_files(cli_run):

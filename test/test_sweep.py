@@ -7,9 +7,7 @@ chunking and engine, specs validated.
 """
 from __future__ import annotations
 
-import io
 import json
-import math
 from pathlib import Path
 import sys
 
@@ -20,6 +18,7 @@ import yaml
 from twmr_control.core.errors import ConfigFileError, ParameterError, TwmrError
 from twmr_sim.batch.engine import run_batch, simulate_chunk
 from twmr_sim.batch.online_metrics import OnlineMetrics
+from twmr_sim.cli import progress as cli_progress
 from twmr_sim.cli.main import main
 from twmr_sim.errors import SimulationError
 from twmr_sim.offline.metrics import compute_metrics
@@ -28,7 +27,6 @@ from twmr_sim.offline.scenario import Scenario
 from twmr_sim.sweep.engines import run_sweep
 from twmr_sim.sweep.outputs import read_variants_csv, variant_table, write_sweep
 from twmr_sim.sweep.overrides import apply_values, override_strings
-from twmr_sim.sweep.progress import ProgressBar
 from twmr_sim.sweep.spec import load_spec, parse_spec
 from twmr_sim.sweep.summary import quantiles
 from twmr_sim.sweep.throughput import bench_sweep
@@ -396,15 +394,25 @@ def test_quantiles_count_none_as_never():
     assert quantiles([])['p50'] is None
 
 
-def test_progress_bar_draws_only_when_enabled():
-    stream = io.StringIO()
-    bar = ProgressBar(4, enabled=True, stream=stream)
-    bar.advance(4)
-    bar.close()
-    assert '100.0% 4/4 variants' in stream.getvalue() and stream.getvalue().endswith('\n')
-    quiet = io.StringIO()
-    silent = ProgressBar(4, enabled=False, stream=quiet)
-    silent.advance(4)
-    silent.close()
-    assert quiet.getvalue() == ''
-    assert math.isclose(silent.done, 4.0)
+def test_progress_bar_draws_only_when_enabled(monkeypatch, capsys):
+    monkeypatch.setattr(cli_progress, 'DELAY_S', 0.0)
+    with cli_progress.progress(4, 'variants', 'twmr sweep', enabled=True) as bar:
+        bar.advance(1.5)
+        bar.advance(2.5)
+        bar.print('a line')
+    captured = capsys.readouterr()
+    assert '4/4 variants' in captured.err and captured.out == 'a line\n'
+    assert not cli_progress.on_terminal()  # captured: not a terminal, so no bar by default
+    with cli_progress.progress(4, 'variants', 'twmr sweep') as bar:
+        assert not bar.enabled
+        bar.advance(4)
+        bar.note('best 1.0')
+        bar.print('a line')
+    assert capsys.readouterr() == ('a line\n', '')
+
+
+def test_sweep_prints_no_progress_when_not_on_a_terminal(tmp_path, capsys):
+    spec_path = tmp_path / 'spec.yaml'
+    spec_path.write_text(yaml.safe_dump(spec_document(variants=2, duration_s=10.5)))
+    assert main(['sweep', str(spec_path), '--workers', '1', '--out', str(tmp_path / 'o')]) == 0
+    assert capsys.readouterr().err == ''

@@ -16,6 +16,7 @@ from twmr_sim.analysis.compare import (
     run_matrix,
     write_comparison,
 )
+from twmr_sim.cli.progress import progress
 from twmr_sim.offline.outputs import default_run_dir
 
 
@@ -30,12 +31,14 @@ def handle_compare(args: argparse.Namespace) -> int:
                                                 ('duration', args.duration))
         if value is not None)
 
-    def report(cell: Cell) -> None:
-        print(f"{cell['scenario']:>26} × {cell['law']:<26} error RMS "
-              f"{format_value(cell['error_rms_mm'])} mm, "
-              f"{format_value(cell['wall_s'], '.1f')} s wall", flush=True)
+    with progress(len(scenarios) * len(laws), 'cells', 'twmr compare') as bar:
+        def report(cell: Cell) -> None:
+            bar.print(f"{cell['scenario']:>26} × {cell['law']:<26} error RMS "
+                      f"{format_value(cell['error_rms_mm'])} mm, "
+                      f"{format_value(cell['wall_s'], '.1f')} s wall")
+            bar.advance(1)
 
-    cells = run_matrix(scenarios, laws, args.duration, progress=report)
+        cells = run_matrix(scenarios, laws, args.duration, progress=report)
     write_comparison(out, cells, command)
     print(f'outputs in {out}/')
     return 0

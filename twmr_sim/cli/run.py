@@ -7,6 +7,7 @@ import argparse
 from pathlib import Path
 from typing import Any, Dict, List
 
+from twmr_sim.cli.progress import progress
 from twmr_sim.offline.outputs import default_run_dir, write_run
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
@@ -56,11 +57,17 @@ def _number(value: Any, digits: int) -> str:
     return 'n/a' if value is None else f'{value:.{digits}f}'
 
 
+def _settling(value: Any) -> str:
+    """A settling time [s] to 10 ms (the paper's control period), or ``not settled`` for None."""
+    return 'not settled' if value is None else f'{value:.2f} s'
+
+
 def summary(metrics: Dict[str, Any]) -> str:
-    """The one-line summary ``twmr run`` prints of a run's metrics."""
+    """The one-line summary ``twmr run`` prints of a run's metrics, figures rounded."""
     settling = metrics['settling_time_s']
-    text = (f"settling 1cm/1deg {settling['1cm_1deg']} s, 1mm/0.5deg {settling['1mm_0.5deg']} s;"
-            f" error RMS {_number(metrics['error_rms_mm'], 3)} mm; v mean "
+    text = (f"settling 1cm/1deg {_settling(settling['1cm_1deg'])}, 1mm/0.5deg "
+            f"{_settling(settling['1mm_0.5deg'])}; error RMS "
+            f"{_number(metrics['error_rms_mm'], 3)} mm; v mean "
             f"{_number(metrics['v_mean_mm_s'], 2)} mm/s (std {_number(metrics['v_std_mm_s'], 3)});"
             f" {_number(metrics['real_time_factor'], 0)}x real time")
     faults = metrics.get('faults')
@@ -75,12 +82,15 @@ def handle_run(args: argparse.Namespace) -> int:
     """``twmr run``: run offline or through ROS, write the run folder, print a summary."""
     scenario = load_scenario(args)  # every parameter is checked before anything is written
     out = args.out or default_run_dir('offline' if args.offline else 'ros')
-    if args.offline:
-        result = run_offline(scenario)
-        metrics = write_run(out, result, scenario)
-    else:
-        from twmr_sim.ros.graph import run_ros
-        metrics = run_ros(scenario, out, record=not args.no_bag, executor=args.executor)
+    duration_s = scenario.steps * scenario.control_period_ns * 1e-9
+    with progress(duration_s, 'sim s', 'twmr run') as bar:
+        if args.offline:
+            result = run_offline(scenario, progress=bar.reach if bar.enabled else None)
+            metrics = write_run(out, result, scenario)
+        else:
+            from twmr_sim.ros.graph import run_ros
+            metrics = run_ros(scenario, out, record=not args.no_bag, executor=args.executor,
+                              progress=bar.reach if bar.enabled else None)
     print(summary(metrics))
     print(f'outputs in {out}/')
     return 0

@@ -5,15 +5,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-import sys
 from typing import Any
 
 from twmr_control.core.errors import ParameterError
 from twmr_sim.batch.engine import DEFAULT_CHUNK
+from twmr_sim.cli.progress import on_terminal, progress
 from twmr_sim.offline.outputs import default_run_dir
 from twmr_sim.sweep.engines import ENGINES, run_sweep
 from twmr_sim.sweep.outputs import write_sweep
-from twmr_sim.sweep.progress import ProgressBar
 from twmr_sim.sweep.spec import load_spec
 from twmr_sim.sweep.summary import cell_text
 
@@ -35,12 +34,11 @@ def handle_sweep(args: argparse.Namespace) -> int:
         raise ParameterError('--scheduler: expected --engine dask, '
                              f'got --engine {args.engine}')
     out = args.out or default_run_dir('sweep')
-    bar = ProgressBar(spec.variants, enabled=not args.quiet and sys.stderr.isatty())
-    try:
+    with progress(spec.variants, 'variants', 'twmr sweep',
+                  enabled=not args.quiet and on_terminal()) as bar:
         result = run_sweep(spec, engine=args.engine, workers=args.workers,
                            scheduler=args.scheduler, chunk=args.chunk, progress=bar.advance)
-    finally:
-        bar.close()
+        bar.reach(spec.variants)  # the engines' fractional counts may fall short of it
     summary = write_sweep(out, result)
     q = summary['quantiles']
     print(f"{summary['variants']} variants: {summary['ok']} ok, {summary['failed']} failed, "

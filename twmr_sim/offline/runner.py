@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -22,6 +22,10 @@ from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
 from twmr_sim.plant.odometry import OdometryChannel
 from twmr_sim.plant.simulator import Plant
 from twmr_sim.plant.watchdog import CommandWatchdog
+
+# Called now and then with the simulated time reached [s]; it only observes the run.
+RunProgress = Callable[[float], None]
+PROGRESS_STEPS = 1000  # control steps between two progress calls (10 s at 100 Hz)
 
 
 def fault_counts(channel: OdometryChannel, watchdog: CommandWatchdog,
@@ -73,17 +77,19 @@ class RunResult:
         return metrics
 
 
-def run_offline(scenario: Scenario) -> RunResult:
+def run_offline(scenario: Scenario, progress: Optional[RunProgress] = None) -> RunResult:
     """Simulate ``scenario`` without ROS.
 
     Args:
         scenario: The set-up: plant, trajectory, controller and odometry faults.
+        progress: Called every ``PROGRESS_STEPS`` control steps and at the end with the
+            simulated time reached [s]; None: not called. It changes nothing in the result.
 
     Returns:
         The time series at the control rate and the wall time.
     """
     if scenario.odometry.active:
-        return _run_with_faulty_odometry(scenario)
+        return _run_with_faulty_odometry(scenario, progress)
     plant = Plant(scenario.plant)
     state = ControllerState()
     config = scenario.controller
@@ -100,11 +106,14 @@ def run_offline(scenario: Scenario) -> RunResult:
                                    (output.tau_r, output.tau_l)))
         if k < steps:
             plant.advance(output.tau_r, output.tau_l, period)
+        if progress is not None and (k % PROGRESS_STEPS == 0 or k == steps):
+            progress(t)
     wall = time.perf_counter() - started
     return RunResult(np.array(rows, dtype=float), wall)
 
 
-def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
+def _run_with_faulty_odometry(scenario: Scenario,
+                              progress: Optional[RunProgress] = None) -> RunResult:
     """``run_offline`` when the controller sees what an ``OdometryChannel`` publishes.
 
     At each control instant t_k the channel publishes a measurement stamped t_m ≤ t_k, or
@@ -147,6 +156,8 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
         rows.append(timeseries_row(t, true_state, reference, (s1, s2), (tau_r, tau_l)))
         if k < steps:
             watchdog.advance(period)
+        if progress is not None and (k % PROGRESS_STEPS == 0 or k == steps):
+            progress(t)
     wall = time.perf_counter() - started
     return RunResult(np.array(rows, dtype=float), wall,
                      fault_counts(channel, watchdog, controller_steps))

@@ -16,7 +16,7 @@ import os
 from pathlib import Path
 import shutil
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 import rclpy
@@ -229,7 +229,8 @@ class InProcessGraph:
 
 
 def run_graph(scenario: Scenario, executor: str = 'single',
-              bag: Optional[Path] = None) -> RunResult:
+              bag: Optional[Path] = None,
+              progress: Optional[Callable[[float], None]] = None) -> RunResult:
     """Run ``scenario`` through the ROS graph in a private rclpy context.
 
     Args:
@@ -239,6 +240,8 @@ def run_graph(scenario: Scenario, executor: str = 'single',
             matched to every publisher before the plant starts, the run ends once it holds
             every message published, and the bag is closed (complete and indexed) even when
             the run fails. None: no recording.
+        progress: Called at every plant step with the simulated time reached [s]; an
+            observer only, it changes no message and no row. None: not called.
 
     Returns:
         The time series and the wall time of the loop.
@@ -252,6 +255,9 @@ def run_graph(scenario: Scenario, executor: str = 'single',
         stack.callback(rclpy.try_shutdown, context=context)
         graph = InProcessGraph(scenario, context, executor)
         stack.callback(graph.close)
+        if progress is not None:
+            graph.plant.step_listeners.append(
+                lambda t_ns, state, torque: progress(t_ns * 1e-9))
         if bag is None:
             return graph.result(graph.run())
         from twmr_sim.bag.recorder_node import RecorderNode
@@ -264,7 +270,8 @@ def run_graph(scenario: Scenario, executor: str = 'single',
 
 
 def run_ros(scenario: Scenario, out: Path, record: bool = True,
-            executor: str = 'single') -> Dict[str, Any]:
+            executor: str = 'single',
+            progress: Optional[Callable[[float], None]] = None) -> Dict[str, Any]:
     """``twmr run`` through ROS: run, then write the run folder (``write_run_files``, bag/).
 
     Args:
@@ -272,6 +279,7 @@ def run_ros(scenario: Scenario, out: Path, record: bool = True,
         out: The run folder, written through a staging folder.
         record: Record the run into ``out/bag``.
         executor: ``single`` or ``events``.
+        progress: As ``run_graph``'s.
 
     Returns:
         The metrics written.
@@ -282,7 +290,7 @@ def run_ros(scenario: Scenario, out: Path, record: bool = True,
     with staged_output(out) as staging:
         bag = staging / 'bag' if record else None
         try:
-            result = run_graph(scenario, executor, bag)
+            result = run_graph(scenario, executor, bag, progress=progress)
         except TwmrError as exc:
             if bag is None or not bag.exists():
                 raise

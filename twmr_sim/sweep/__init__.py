@@ -7,5 +7,5 @@ the uniform, loguniform, normal and choice draws (variant i's value of parameter
 only on (seed, K, i)), ``overrides`` applies dotted ``NODE.PARAM`` values and writes them back
 as ``--set`` text, ``engines`` runs the variants in chunks through ``twmr_sim.batch`` in this
 process, a local process pool or on Dask, ``summary`` and ``outputs`` write the quantiles and
-files, ``progress`` draws the progress bar and ``throughput`` measures it for ``twmr bench``.
+files, and ``throughput`` measures the sweep for ``twmr bench``.
 """
