@@ -33,6 +33,7 @@ setup(
         ('share/' + package_name + '/config', _config_files('')),
         ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
         ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
+        ('share/' + package_name + '/config/tune', _config_files('tune')),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'mcap>=1.6,<2',
                       'matplotlib', 'tqdm~=4.70.1'],  # tqdm: the long commands' progress bars
@@ -42,6 +43,7 @@ setup(
                  'ruff==0.17.7', 'mypy==2.4.1', 'types-PyYAML==6.0.12.20261206'],
         'cluster': ['dask[distributed]'],
         'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)
+        'tune': ['optuna==5.1.0', 'cmaes==0.13.1'],  # twmr tune: TPE and CMA-ES samplers
     },
     zip_safe=True,
     maintainer='twmr developers',

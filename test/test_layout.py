@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ('twmr_control', 'twmr_sim')
 # What a robot runs and what the simulator's math is: no ROS at all.
 ROS_FREE = ('twmr_control.core', 'twmr_sim.plant', 'twmr_sim.offline', 'twmr_sim.batch',
-            'twmr_sim.sweep')
+            'twmr_sim.sweep', 'twmr_sim.tune')
 ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'nav_msgs', 'std_msgs',
                 'std_srvs', 'geometry_msgs', 'sensor_msgs', 'rosgraph_msgs')
 # Where rclpy may be imported: the ROS parts, the bag nodes, and the benchmarks of a ROS graph.

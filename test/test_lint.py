@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RUFF_PATHS = ('twmr_control', 'twmr_sim', 'test', 'setup.py')
 # The ROS-free cores: what a robot runs, and the simulation's math.
 MYPY_PATHS = ('twmr_control/core', 'twmr_sim/plant', 'twmr_sim/offline', 'twmr_sim/batch',
-              'twmr_sim/sweep')
+              'twmr_sim/sweep', 'twmr_sim/tune')
 
 
 def run(*command: str) -> subprocess.CompletedProcess:

@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     'twmr_sim.cli.report',
     'twmr_sim.cli.compare',
     'twmr_sim.cli.sweep',
+    'twmr_sim.cli.tune',
     'twmr_sim.cli.bench',
 )
 
