@@ -14,7 +14,7 @@ venv: $(STAMP)
 $(STAMP): setup.py setup.cfg package.xml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[wheels,test,cluster,fast]'
+	$(PY) -m pip install --quiet -e '.[wheels,test,cluster,fast,mujoco]'
 	touch $(STAMP)
 
 paper: $(STAMP)

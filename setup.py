@@ -42,6 +42,7 @@ setup(
                  'ruff==0.17.7', 'mypy==2.4.1', 'types-PyYAML==6.0.12.20261206'],
         'cluster': ['dask[distributed]'],
         'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)
+        'mujoco': ['mujoco==4.0.0'],  # plant_node.engine: mujoco (twmr_sim/plant/mujoco_plant)
     },
     zip_safe=True,
     maintainer='twmr developers',

@@ -99,7 +99,7 @@ def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
     groups: Dict[Tuple[Any, ...], List[int]] = {}
     outcomes: List[Optional[VariantOutcome]] = [None] * len(scenarios)
     for index, scenario in enumerate(scenarios):
-        if scenario.odometry.active:
+        if scenario.odometry.active or scenario.plant.engine != 'model':
             outcomes[index] = run_single(scenario)
             if progress is not None:
                 progress(1.0)
@@ -118,7 +118,7 @@ def run_single(scenario: Scenario) -> VariantOutcome:
     """Run one variant through ``run_offline``, with the batch's outcome rules.
 
     Args:
-        scenario: the variant (used for those with odometry faults).
+        scenario: the variant (used for those with odometry faults or the MuJoCo plant).
 
     Returns:
         Failed at the first non-finite state or torque, or when the scalar math raises on

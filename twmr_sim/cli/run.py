@@ -11,6 +11,7 @@ from twmr_control.ros import EXECUTORS
 from twmr_sim.offline.outputs import default_run_dir, write_run
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
+from twmr_sim.plant.parameters import ENGINES
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,16 +29,21 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated time [s] (default: the path's duration, 245.66 s)")
     parser.add_argument('--switching', choices=('sign', 'sat', 'tanh'), default=None,
                         help='ISMC switching function (default: from the config, sign)')
+    parser.add_argument('--plant', choices=ENGINES, default=None,
+                        help='simulated robot: model (Eq. 12, RK4) or mujoco (the MuJoCo '
+                             'engine; the [mujoco] extra); default: from the config, model')
     parser.add_argument('--set', dest='overrides', action='append', default=[],
                         metavar='NODE.PARAM=VALUE',
                         help='override one parameter, e.g. controller_node.gains.C1=12.0')
 
 
 def scenario_overrides(args: argparse.Namespace) -> List[str]:
-    """The ``NODE.PARAM=VALUE`` overrides of ``args``: --set, then --switching."""
+    """The ``NODE.PARAM=VALUE`` overrides of ``args``: --set, then --switching and --plant."""
     overrides = list(args.overrides)
     if args.switching:
         overrides.append(f'controller_node.switching={args.switching}')
+    if getattr(args, 'plant', None):
+        overrides.append(f'plant_node.engine={args.plant}')
     return overrides
 
 
@@ -69,6 +75,11 @@ def summary(metrics: Dict[str, Any]) -> str:
         text += (f"; odometry: {faults['odometry_dropped']} samples dropped, latency "
                  f"{faults['odometry_latency_s']:g} s, {faults['command_timeout_periods']} "
                  'periods past the command timeout')
+    drift = metrics.get('odometry_drift')
+    if drift:
+        text += (f"; odom - ground_truth at the end {drift['position_final_mm']:.1f} mm, "
+                 f"{drift['heading_final_deg']:.2f} deg (max {drift['position_max_mm']:.1f} "
+                 f"mm, {drift['heading_max_deg']:.2f} deg)")
     return text
 
 

@@ -19,8 +19,8 @@ from twmr_control.core.controller import control_step, ControllerState, Measurem
 from twmr_sim.offline.metrics import compute_metrics
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
+from twmr_sim.plant.factory import make_plant
 from twmr_sim.plant.odometry import OdometryChannel
-from twmr_sim.plant.simulator import Plant
 from twmr_sim.plant.watchdog import CommandWatchdog
 
 
@@ -52,24 +52,29 @@ class RunResult:
         wall_s: Wall-clock time of the simulation [s].
         faults: Counts of what happened (``fault_counts``) in a run with odometry faults;
             None in a nominal run.
+        odometry_drift: How far the plant's odometry drifted from the truth
+            (``Plant.odometry_drift``: the MuJoCo plant's dead reckoning); None: no drift.
     """
 
     timeseries: np.ndarray
     wall_s: float
     faults: Optional[Dict[str, Any]] = None
+    odometry_drift: Optional[Dict[str, float]] = None
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""
         return self.timeseries[:, TIMESERIES_COLUMNS.index(name)]
 
     def metrics(self) -> Dict[str, Any]:
-        """``compute_metrics`` of the true state, plus ``faults`` when there were any."""
+        """``compute_metrics`` of the true state, plus ``faults`` and ``odometry_drift``."""
         c = self.column
         metrics = compute_metrics(c('t'), c('x'), c('y'), c('phi'), c('v'), c('x_r'),
                                   c('y_r'), c('phi_r'), c('tau_r'), c('tau_l'),
                                   wall_s=self.wall_s)
         if self.faults is not None:
             metrics['faults'] = dict(self.faults)
+        if self.odometry_drift is not None:
+            metrics['odometry_drift'] = dict(self.odometry_drift)
         return metrics
 
 
@@ -84,7 +89,7 @@ def run_offline(scenario: Scenario) -> RunResult:
     """
     if scenario.odometry.active:
         return _run_with_faulty_odometry(scenario)
-    plant = Plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     state = ControllerState()
     config = scenario.controller
     sample = scenario.trajectory.sample
@@ -95,13 +100,13 @@ def run_offline(scenario: Scenario) -> RunResult:
     for k in range(steps + 1):
         t = plant.t
         reference = sample(t)
-        output = control_step(state, config, t, Measurement(*plant.state[:5]), reference)
+        output = control_step(state, config, t, Measurement(*plant.odometry[:5]), reference)
         rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
                                    (output.tau_r, output.tau_l)))
         if k < steps:
             plant.advance(output.tau_r, output.tau_l, period)
     wall = time.perf_counter() - started
-    return RunResult(np.array(rows, dtype=float), wall)
+    return RunResult(np.array(rows, dtype=float), wall, odometry_drift=plant.odometry_drift())
 
 
 def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
@@ -117,7 +122,7 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
         and the last S computed (NaN before the controller's first step), and the fault
         counts.
     """
-    plant = Plant(scenario.plant)
+    plant = make_plant(scenario.plant)
     watchdog = CommandWatchdog(plant, scenario.watchdog)
     channel = OdometryChannel(scenario.odometry, scenario.control_period_ns,
                               scenario.plant.robot)
@@ -134,7 +139,7 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
     for k in range(steps + 1):
         t = plant.t
         true_state = plant.state
-        measurement = channel.measure(plant.t_ns, true_state)
+        measurement = channel.measure(plant.t_ns, plant.odometry)
         if measurement is not None:
             stamp = measurement[0] * 1e-9
             output = control_step(state, config, stamp, Measurement(*measurement[1][:5]),
@@ -149,4 +154,4 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
             watchdog.advance(period)
     wall = time.perf_counter() - started
     return RunResult(np.array(rows, dtype=float), wall,
-                     fault_counts(channel, watchdog, controller_steps))
+                     fault_counts(channel, watchdog, controller_steps), plant.odometry_drift())

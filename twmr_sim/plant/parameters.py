@@ -11,6 +11,8 @@ from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
 from twmr_sim.plant.disturbance import KINDS
 
 TIMEOUT_ACTIONS = ('zero', 'brake')
+ENGINES = ('model', 'mujoco')
+MUJOCO_INTEGRATORS = ('implicitfast', 'Euler', 'RK4', 'implicit')
 
 _DISTURBANCE = (
     Param('kind', 'string', FROM_CONFIG, 'disturbance f(t)', choices=KINDS),
@@ -28,11 +30,29 @@ _NOISE = (
     Param('wheel_speed_rad_s', 'double', 0.0, 'odometry wheel-speed noise sigma [rad/s]', 0.0,
           1.0e3),
 )
+_MUJOCO = (
+    Param('friction', 'double', 3.0, 'wheel-floor sliding friction coefficient mu (Coulomb)',
+          0.0, 1.0e3, low_open=True),
+    Param('caster_x_m', 'double', 1.2,
+          'axle midpoint M forward to the frictionless caster [m]; beyond robot.d', 0.0, 1.0e3,
+          low_open=True),
+    Param('caster_radius_m', 'double', 0.05, 'caster sphere radius [m]; below robot.r', 0.0,
+          1.0e3, low_open=True),
+    Param('contact_time_constant_s', 'double', 0.01,
+          'soft-contact time constant (solref) [s]; at least 2 / rate_hz', 0.0, 10.0,
+          low_open=True),
+    Param('integrator', 'string', 'implicitfast', 'MuJoCo integrator',
+          choices=MUJOCO_INTEGRATORS),
+)
 
 PLANT_SCHEMA = Schema('plant_node', tuple(replace(param, read_only=True) for param in (
     Param('control_rate_hz', 'double', FROM_CONFIG,
           'control rate: the plant holds each torque one period [Hz]', 1.0, 10000.0),
     Param('rate_hz', 'double', FROM_CONFIG, 'RK4 integration rate [Hz]', 1.0, 1.0e6),
+    Param('engine', 'string', 'model',
+          'physics of the simulated robot: model (Eq. 12, RK4) or mujoco (MuJoCo: contact, '
+          'friction, slip; odom by dead reckoning)', choices=ENGINES),
+    *group('mujoco', _MUJOCO),
     *group('robot', (replace(param, description='true robot: ' + param.description)
                      for param in ROBOT_PARAMS)),
     Param('initial_pose.x', 'double', FROM_CONFIG, 'start of M, at rest: x [m]'),

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Any, Mapping, Optional, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 from twmr_control.core.array_math import SCALAR
 from twmr_control.core.dynamics import inertia_entries
@@ -25,6 +25,7 @@ from twmr_sim.errors import SimulationError
 from twmr_sim.plant.disturbance import Disturbance
 from twmr_sim.plant.dynamics import PlantCoefficients, State
 from twmr_sim.plant.integrator import integrate_hold
+from twmr_sim.plant.mujoco_model import check_mujoco_robot, MujocoConfig
 from twmr_sim.plant.parameters import plant_parameters, TIMEOUT_ACTIONS
 
 
@@ -39,6 +40,8 @@ class PlantConfig:
         disturbance: f(t).
         torque_limit_nm: per-wheel actuator limit [N·m]; 0 = none.
         wheel_friction: viscous wheel friction c_f [N·m·s/rad]; 0 = frictionless.
+        engine: ``model`` (this module: Eq. 12 by RK4) or ``mujoco`` (``mujoco_plant``).
+        mujoco: the MuJoCo engine's settings (``engine`` ``mujoco``).
     """
 
     robot: RobotParameters
@@ -47,7 +50,8 @@ class PlantConfig:
     disturbance: Disturbance = Disturbance()
     torque_limit_nm: float = 0.0
     wheel_friction: float = 0.0
-
+    engine: str = 'model'
+    mujoco: MujocoConfig = MujocoConfig()
 
     @property
     def step_ns(self) -> int:
@@ -80,6 +84,22 @@ class Plant:
     def t(self) -> float:
         """Current time [s]."""
         return self.t_ns * 1e-9
+
+    @property
+    def odometry(self) -> State:
+        """What a wheel-odometry driver reports (a ``State``): here, without slip, the truth."""
+        return self.state
+
+    def odometry_drift(self) -> Optional[Dict[str, float]]:
+        """How far ``odometry`` drifted from the truth; None here, where they are one."""
+        return None
+
+    @property
+    def wheel_speeds(self) -> Tuple[float, float]:
+        """True wheel speeds η = T z (Eq. 6) [rad/s], (right, left)."""
+        _, _, _, v, omega = self.state[:5]
+        robot = self.config.robot
+        return (v + robot.b * omega) / robot.r, (v - robot.b * omega) / robot.r
 
     def limit(self, tau_r: float, tau_l: float) -> Tuple[float, float]:
         """The torques the actuators deliver: clipped to ±torque_limit_nm when a limit is set."""
@@ -198,16 +218,21 @@ def plant_config_from_parameters(flat: Mapping[str, Any],
     """PlantConfig from the plant node's parameters (dotted names, as in config/paper.yaml).
 
     Raises:
-        ParameterError: A parameter ``PLANT_SCHEMA`` refuses, or an RK4 rate without a whole
-            number of nanoseconds per step; named ``PREFIX.NAME``.
+        ParameterError: A parameter ``PLANT_SCHEMA`` refuses, an RK4 rate without a whole
+            number of nanoseconds per step, or a robot the MuJoCo engine cannot build (engine
+            ``mujoco``, ``check_mujoco_robot``); named ``PREFIX.NAME``.
     """
     values = plant_parameters(flat, prefix)
     rate = values['rate_hz']
     if NS_PER_S % round(NS_PER_S / rate) or abs(NS_PER_S / round(NS_PER_S / rate) - rate) > 1e-9:
         raise ParameterError(f'{prefix}.rate_hz: expected a rate with a whole number of '
                              f'nanoseconds per step, got {rate:g}')
+    robot = RobotParameters(**subtree(values, 'robot'))
+    mujoco = MujocoConfig(**subtree(values, 'mujoco'))
+    if values['engine'] == 'mujoco':
+        check_mujoco_robot(robot, mujoco, 1.0 / rate, prefix)
     return PlantConfig(
-        robot=RobotParameters(**subtree(values, 'robot')),
+        robot=robot,
         rate_hz=rate,
         initial_pose=Pose2D.from_mapping(subtree(values, 'initial_pose'),
                                          f'{prefix}.initial_pose'),
@@ -215,4 +240,6 @@ def plant_config_from_parameters(flat: Mapping[str, Any],
                                              f'{prefix}.disturbance'),
         torque_limit_nm=values['torque_limit_nm'],
         wheel_friction=values['wheel_friction'],
+        engine=values['engine'],
+        mujoco=mujoco,
     )

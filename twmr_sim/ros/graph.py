@@ -216,7 +216,8 @@ class InProcessGraph:
         if self.scenario.odometry.active:
             faults = fault_counts(self.plant.channel, self.plant.watchdog,
                                   self.controller.published_states)
-        return RunResult(np.array(self.monitor.rows, dtype=float), wall_s, faults)
+        return RunResult(np.array(self.monitor.rows, dtype=float), wall_s, faults,
+                         self.plant.plant.odometry_drift())
 
     def close(self) -> None:
         """Shut the executor down and destroy the nodes."""

@@ -2,14 +2,15 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``plant_node``: the simulated robot.
 
-Integrates ``Plant`` and publishes what a robot driver would, plus the truth and the
-simulation clock.
+Integrates the plant of ``engine`` (``factory.make_plant``) and publishes what a robot driver
+would, plus the truth and the simulation clock.
 
 Topics (relative names):
     wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m]
     odom (nav_msgs/Odometry, out)          pose of M in odom, twist in base_link; stamp = time
                                            of the measurement (``OdometryChannel``: noise,
-                                           latency and dropout when configured)
+                                           latency and dropout when configured); on the
+                                           MuJoCo plant dead reckoning from the wheels
     ground_truth (nav_msgs/Odometry, out)  the true state, every control period
     joint_states (sensor_msgs/JointState, out)  right/left_wheel_joint: angle, speed, torque
     /clock (rosgraph_msgs/Clock, out)      sim time
@@ -33,9 +34,10 @@ from twmr_control.core.time import NS_PER_S, period_ns
 from twmr_control.ros.conversions import fill_odometry, ns_to_stamp
 from twmr_control.ros.node import CONTROL_QOS, declare_schema, run_node, STREAM_QOS, TwmrNode
 from twmr_sim.plant.dynamics import State
+from twmr_sim.plant.factory import make_plant
 from twmr_sim.plant.odometry import odometry_faults_from_parameters, OdometryChannel
 from twmr_sim.plant.parameters import PLANT_SCHEMA
-from twmr_sim.plant.simulator import Plant, plant_config_from_parameters
+from twmr_sim.plant.simulator import plant_config_from_parameters
 from twmr_sim.plant.watchdog import (
     check_command_timeout,
     CommandWatchdog,
@@ -53,7 +55,7 @@ class PlantNode(TwmrNode):
         super().__init__('plant_node', **kwargs)
         flat = declare_schema(self, PLANT_SCHEMA)
         name = self.get_name()
-        self.plant = Plant(plant_config_from_parameters(flat, name))
+        self.plant = make_plant(plant_config_from_parameters(flat, name), name)
         self._period_ns = period_ns(flat['control_rate_hz'], f'{name}.control_rate_hz')
         if self._period_ns % self.plant.config.step_ns:
             raise ParameterError(f'{name}.control_rate_hz: expected a control period of a whole '
@@ -116,19 +118,18 @@ class PlantNode(TwmrNode):
     def _publish_state(self) -> bool:
         """Publish the state at the plant's time; True when odometry went out with it."""
         t_ns = self.plant.t_ns
-        x, y, phi, v, omega, theta_r, theta_l = state = self.plant.state
+        x, y, phi, v, omega, theta_r, theta_l = self.plant.state
         ns_to_stamp(self._clock_msg.clock, t_ns)
         self._clock_pub.publish(self._clock_msg)
         self._truth_pub.publish(fill_odometry(self._truth_msg, t_ns, x, y, phi, v, omega))
         joints = self._joints_msg
         ns_to_stamp(joints.header.stamp, t_ns)
-        robot = self.plant.config.robot
         joints.position = [theta_r, theta_l]
-        joints.velocity = [(v + robot.b * omega) / robot.r, (v - robot.b * omega) / robot.r]
+        joints.velocity = list(self.plant.wheel_speeds)
         joints.effort = list(self.plant.applied_torque)
         self._joints_pub.publish(joints)
         self.published += 1
-        measurement = self.channel.measure(t_ns, state)
+        measurement = self.channel.measure(t_ns, self.plant.odometry)
         if measurement is None:
             return False
         stamp_ns, (x, y, phi, v, omega) = measurement[0], measurement[1][:5]
