@@ -40,7 +40,8 @@ def test_comparison_json_has_one_cell_per_scenario_and_law(compared):
         ('disturbance_constant', 'ismc'), ('disturbance_constant', 'computed_torque')]
     reference = run_offline(Scenario.load(duration_s=30.0)).metrics()
     for cell in cells:
-        assert set(cell) == set(reference) | {'scenario', 'law'}
+        assert set(cell) == set(reference) | {'scenario', 'law', 'plant'}
+        assert cell['plant'] == 'model'  # each scenario's own plant
         assert cell['duration_s'] == pytest.approx(30.0)
     nominal_ismc = cells[0]
     for key in ('error_rms_mm', 'error_max_mm', 'v_std_mm_s', 'torque_tv_nm_s',
@@ -57,8 +58,8 @@ def test_comparison_markdown_is_a_table_of_the_cells(compared):
             if line.startswith('| ') and not line.startswith('| ---')]
     assert rows[0] == '| ' + ' | '.join(MARKDOWN_COLUMNS) + ' |'
     assert len(rows) == 1 + 4
-    assert rows[1].startswith('| nominal | ismc | 3.94 |')
-    assert '| disturbance_constant | computed_torque | — |' in text  # never settles
+    assert rows[1].startswith('| nominal | ismc | model | 3.94 |')
+    assert '| disturbance_constant | computed_torque | model | — |' in text  # never settles
     assert '--scenarios nominal,disturbance_constant' in text
 
 
@@ -66,7 +67,23 @@ def test_markdown_of_a_short_run_has_no_steady_state_numbers():
     cell = {'scenario': 'nominal', 'law': 'ismc',
             **run_offline(Scenario.load(duration_s=5.0)).metrics()}
     row = comparison_markdown([cell]).splitlines()[-1]
-    assert row.startswith('| nominal | ismc | 3.94 | — | — | — |')
+    assert row.startswith('| nominal | ismc | model | 3.94 | — | — | — |')
+
+
+def test_compare_puts_the_plants_side_by_side(tmp_path):
+    pytest.importorskip('mujoco')
+    out = tmp_path / 'out'
+    assert cli.main(['compare', '--scenarios', 'nominal', '--laws', 'ismc',
+                     '--plants', 'model,mujoco', '--duration', '12', '--out', str(out)]) == 0
+    cells = json.loads((out / 'comparison.json').read_text())
+    assert [(c['scenario'], c['law'], c['plant']) for c in cells] == [
+        ('nominal', 'ismc', 'model'), ('nominal', 'ismc', 'mujoco')]
+    model, engine = cells
+    assert 'odometry_drift' in engine and 'odometry_drift' not in model
+    assert abs(engine['settling_time_s']['1cm_1deg'] - model['settling_time_s']['1cm_1deg']) \
+        <= 0.05
+    text = (out / 'comparison.md').read_text()
+    assert '| nominal | ismc | mujoco |' in text and '--plants model,mujoco' in text
 
 
 @pytest.mark.parametrize('arguments, message', [
@@ -74,6 +91,7 @@ def test_markdown_of_a_short_run_has_no_steady_state_numbers():
     (['--scenarios', 'nominal,nowhere'], "scenario 'nowhere': no such scenario"),
     (['--scenarios', ','], '--scenarios: expected a comma-separated list'),
     (['--duration', '-1'], '--duration: expected a value > 0'),
+    (['--plants', 'model,gazebo'], '--plants: unknown gazebo'),
 ])
 def test_bad_arguments_fail_before_anything_runs(tmp_path, capsys, arguments, message):
     out = tmp_path / 'out'

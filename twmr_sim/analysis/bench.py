@@ -24,18 +24,21 @@ from twmr_sim.analysis.bench_table import Row, summary_row
 from twmr_sim.offline.scenario import Scenario
 
 
-def bench_offline(duration_s: Optional[float], repeats: int) -> List[Row]:
+def bench_offline(duration_s: Optional[float], repeats: int, plant: str = 'model'
+                  ) -> List[Row]:
     """The offline paper run: wall time [s] and real-time factor.
 
     Args:
         duration_s: Simulated time [s]; None: the path's duration.
         repeats: Runs measured.
+        plant: ``plant_node.engine``: ``model`` or ``mujoco`` (rows named "offline MuJoCo").
     """
     from twmr_sim.offline.runner import run_offline
-    scenario = Scenario.load(duration_s=duration_s)
+    scenario = Scenario.load(overrides=[f'plant_node.engine={plant}'], duration_s=duration_s)
     walls = [run_offline(scenario).wall_s for _ in range(repeats)]
-    return [summary_row('offline run: wall time', 's', walls, simulated_s=scenario.duration_s),
-            summary_row('offline run: real-time factor', 'x',
+    label = 'offline run' if plant == 'model' else 'offline MuJoCo run'
+    return [summary_row(f'{label}: wall time', 's', walls, simulated_s=scenario.duration_s),
+            summary_row(f'{label}: real-time factor', 'x',
                         [scenario.duration_s / w for w in walls])]
 
 
@@ -85,6 +88,8 @@ def bench_batch(variants: int, duration_s: Optional[float], repeats: int) -> Lis
 # name → f(quick) → rows; ``--quick`` shortens every measurement (a smoke test)
 BENCHES: Dict[str, Callable[[bool], List[Row]]] = {
     'offline': lambda quick: bench_offline(20.0 if quick else None, 2 if quick else 5),
+    'offline_mujoco': lambda quick: bench_offline(5.0 if quick else None, 1 if quick else 3,
+                                                  'mujoco'),
     'control_law': lambda quick: bench_control_law(2000 if quick else 20000, 3 if quick else 5),
     'in_process_single': lambda quick: bench_in_process(
         'single', 2.0 if quick else 30.0, 1 if quick else 3, 300 if quick else 3000),

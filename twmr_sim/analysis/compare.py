@@ -3,10 +3,11 @@
 """``twmr compare``: every scenario under every control law, offline, side by side.
 
 Each cell is one offline run of ``config/scenarios/SCENARIO.yaml`` (over config/paper.yaml)
-with ``controller_node.law=LAW`` on top; its metrics are those of ``metrics.json``, on the
-true state. Outputs: ``comparison.json`` (one entry per cell: the metrics plus ``scenario``
-and ``law``), ``comparison.md`` (a table) and ``comparison.png`` (error RMS and torque total
-variation per scenario and law).
+with ``controller_node.law=LAW`` on top, and ``plant_node.engine=PLANT`` when plants are
+given (else the scenario's own plant); its metrics are those of ``metrics.json``, on the
+true state. Outputs: ``comparison.json`` (one entry per cell: the metrics plus ``scenario``,
+``law`` and ``plant``), ``comparison.md`` (a table) and ``comparison.png`` (error RMS and
+torque total variation per scenario, law and plant).
 """
 from __future__ import annotations
 
@@ -77,27 +78,33 @@ def parse_scenarios(text: Optional[str]) -> List[str]:
 
 
 def load_matrix(scenarios: Sequence[str], laws: Sequence[str],
-                duration_s: Optional[float] = None) -> List[Tuple[str, str, Scenario]]:
+                duration_s: Optional[float] = None,
+                plants: Optional[Sequence[str]] = None) -> List[Tuple[str, str, Scenario]]:
     """Build (and so validate) every cell's Scenario before anything runs.
 
     Args:
         scenarios: Scenario NAMEs (config/scenarios) or files.
         laws: Names from ``controller.LAWS``.
         duration_s: Simulated time of every run [s] (default: the path's duration).
+        plants: Engines (``plant_node.engine``) each cell runs on; None: the scenario's.
 
     Returns:
-        ``[(scenario_name, law, Scenario), …]`` in table order (scenario-major).
+        ``[(scenario_name, law, Scenario), …]`` in table order (scenario, then plant, then
+        law); the plant is ``Scenario.plant.engine``.
     """
+    engines: Sequence[Optional[str]] = [None] if plants is None else plants
     return [(scenario_label(name), law,
-             Scenario.load(overrides=[f'controller_node.law={law}'], duration_s=duration_s,
-                           scenario=name))
-            for name in scenarios for law in laws]
+             Scenario.load(overrides=[f'controller_node.law={law}'] + (
+                 [] if plant is None else [f'plant_node.engine={plant}']),
+                 duration_s=duration_s, scenario=name))
+            for name in scenarios for plant in engines for law in laws]
 
 
 def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
                duration_s: Optional[float] = None,
-               progress: Optional[Callable[[Cell], None]] = None) -> List[Cell]:
-    """Run every scenario under every law offline; one metrics dict per cell.
+               progress: Optional[Callable[[Cell], None]] = None,
+               plants: Optional[Sequence[str]] = None) -> List[Cell]:
+    """Run every scenario under every law (on every plant) offline; one dict per cell.
 
     Every cell's parameters are checked (``load_matrix``) before the first run starts.
 
@@ -106,13 +113,16 @@ def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
         laws: Names from ``controller.LAWS``.
         duration_s: Simulated time of every run [s] (default: the path's duration).
         progress: Called with each finished cell.
+        plants: Engines each cell runs on (``model``, ``mujoco``); None: the scenario's.
 
     Returns:
-        ``[{'scenario': …, 'law': …, **metrics}, …]``, metrics as in metrics.json.
+        ``[{'scenario': …, 'law': …, 'plant': …, **metrics}, …]``, metrics as in
+        metrics.json.
     """
     cells: List[Cell] = []
-    for name, law, scenario in load_matrix(scenarios, laws, duration_s):
-        cell = {'scenario': name, 'law': law, **run_offline(scenario).metrics()}
+    for name, law, scenario in load_matrix(scenarios, laws, duration_s, plants):
+        cell = {'scenario': name, 'law': law, 'plant': scenario.plant.engine,
+                **run_offline(scenario).metrics()}
         cells.append(cell)
         if progress is not None:
             progress(cell)
@@ -147,7 +157,7 @@ def _pair(values: Sequence[Optional[float]], spec: Optional[str] = None) -> str:
     return ' / '.join(format_value(value, spec) for value in values)
 
 
-MARKDOWN_COLUMNS = ('scenario', 'law', 'settling 1 cm/1° [s]', 'error RMS [mm]',
+MARKDOWN_COLUMNS = ('scenario', 'law', 'plant', 'settling 1 cm/1° [s]', 'error RMS [mm]',
                     'error max [mm]', 'v std [mm/s]', 'torque peak R/L [N·m]',
                     'torque TV R/L [N·m/s]')
 
@@ -164,10 +174,10 @@ def comparison_markdown(cells: Sequence[Cell], command: str = '') -> str:
               '(— = not settled); TV = total variation of the commanded torque per second.',
               '',
               '| ' + ' | '.join(MARKDOWN_COLUMNS) + ' |',
-              '|' + '|'.join(' --- ' if i < 2 else ' ---: ' for i in range(
+              '|' + '|'.join(' --- ' if i < 3 else ' ---: ' for i in range(
                   len(MARKDOWN_COLUMNS))) + '|']
     for cell in cells:
-        row = (cell['scenario'], cell['law'],
+        row = (cell['scenario'], cell['law'], cell.get('plant', 'model'),
                format_value(cell['settling_time_s']['1cm_1deg'], '.2f'),
                format_value(cell['error_rms_mm']), format_value(cell['error_max_mm']),
                format_value(cell['v_std_mm_s']),
@@ -190,8 +200,13 @@ def plot_comparison(cells: Sequence[Cell], path: Path) -> None:
     import numpy as np
 
     scenarios = list(dict.fromkeys(cell['scenario'] for cell in cells))
-    laws = list(dict.fromkeys(cell['law'] for cell in cells))
-    lookup = {(cell['scenario'], cell['law']): cell for cell in cells}
+    several = len({cell.get('plant', 'model') for cell in cells}) > 1
+
+    def series(cell: Cell) -> str:  # one bar per law, per law and plant on several plants
+        return f"{cell['law']} ({cell.get('plant', 'model')})" if several else cell['law']
+
+    laws = list(dict.fromkeys(series(cell) for cell in cells))
+    lookup = {(cell['scenario'], series(cell)): cell for cell in cells}
     figure = Figure(figsize=(max(6.0, 1.1 * len(scenarios) + 2.0), 7.0), layout='constrained')
     top, bottom = figure.subplots(2, 1, sharex=True)
     centres = np.arange(len(scenarios))
@@ -209,7 +224,7 @@ def plot_comparison(cells: Sequence[Cell], path: Path) -> None:
     top.set_ylabel('error RMS [mm]')
     top.set_title(f'Position error RMS over t > 10 s ({duration:g} s offline runs)',
                   fontsize='medium')
-    top.legend(title='law', fontsize='small')
+    top.legend(title='law (plant)' if several else 'law', fontsize='small')
     top.grid(axis='y', which='both', alpha=0.3)
     bottom.set_yscale('log')
     bottom.set_ylabel('torque TV [N·m/s]')

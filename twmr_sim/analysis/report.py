@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Tuple
 
 from twmr_sim.analysis.figures import draw_figures
+from twmr_sim.analysis.odometry_drift import draw_odometry_drift, read_odometry_drift
 from twmr_sim.analysis.run_data import RunData
 from twmr_sim.offline.outputs import staged_output, write_metrics, write_timeseries
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS
@@ -65,17 +66,26 @@ def report_markdown(source: Path, metrics: Dict[str, Any],
 def write_report(data: RunData, out: Path, wall_s: float = math.nan) -> Dict[str, Any]:
     """Write a run's report folder: ``metrics.json``, ``timeseries.csv``, figures, report.md.
 
+    The figures are the paper's (``draw_figures``) and, when ``odom`` drifted from
+    ``ground_truth``, ``odometry_drift.png``.
+
     Args:
         data: The run.
         out: The report folder, written through a staging folder (``staged_output``).
         wall_s: The run's wall time [s] (``recorded_wall_s``), for the real-time factor.
 
     Returns:
-        The metrics written.
+        The metrics written; with ``odometry_drift`` when the bag's ``odom`` differs from its
+        ``ground_truth`` (the MuJoCo plant's dead reckoning, or odometry faults).
     """
     metrics = data.metrics(wall_s)
+    drift = read_odometry_drift(data.source, data.truth_topic)
+    if drift is not None:
+        metrics['odometry_drift'] = drift.metrics()
     with staged_output(out) as staging:
         figures = draw_figures(data, staging)
+        if drift is not None:
+            figures.append(draw_odometry_drift(drift, staging))
         write_metrics(staging / 'metrics.json', metrics)
         write_timeseries(staging / 'timeseries.csv', TIMESERIES_COLUMNS, data.timeseries)
         (staging / 'report.md').write_text(report_markdown(data.source, metrics, figures))

@@ -17,25 +17,28 @@ from twmr_sim.analysis.compare import (
     write_comparison,
 )
 from twmr_sim.offline.outputs import default_run_dir
+from twmr_sim.plant.parameters import ENGINES
 
 
 def handle_compare(args: argparse.Namespace) -> int:
     """``twmr compare``: check every cell, run the matrix, write the three files."""
     scenarios = parse_scenarios(args.scenarios)
     laws = parse_list(args.laws, LAWS, '--laws')
+    plants = None if args.plants is None else parse_list(args.plants, ENGINES, '--plants')
     out = args.out or default_run_dir('compare')
     command = 'twmr compare' + ''.join(
         f' --{name} {value}' for name, value in (('scenarios', args.scenarios),
                                                 ('laws', args.laws),
+                                                ('plants', args.plants),
                                                 ('duration', args.duration))
         if value is not None)
 
     def report(cell: Cell) -> None:
-        print(f"{cell['scenario']:>26} × {cell['law']:<26} error RMS "
+        print(f"{cell['scenario']:>26} × {cell['law']:<26} on {cell['plant']:<6} error RMS "
               f"{format_value(cell['error_rms_mm'])} mm, "
               f"{format_value(cell['wall_s'], '.1f')} s wall", flush=True)
 
-    cells = run_matrix(scenarios, laws, args.duration, progress=report)
+    cells = run_matrix(scenarios, laws, args.duration, progress=report, plants=plants)
     write_comparison(out, cells, command)
     print(f'outputs in {out}/')
     return 0
@@ -51,6 +54,9 @@ def register(subparsers: Any) -> None:
                         help='scenario names or files (default: all in config/scenarios)')
     parser.add_argument('--laws', default=None, metavar='LAW,…',
                         help=f'control laws (default: all: {",".join(LAWS)})')
+    parser.add_argument('--plants', default=None, metavar='PLANT,…',
+                        help=f'run every cell on each of these plants ({",".join(ENGINES)}); '
+                             "default: each scenario's own (plant_node.engine)")
     parser.add_argument('--duration', type=float, default=None, metavar='S',
                         help="simulated time of each run [s] (default: the path's duration)")
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
