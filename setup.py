@@ -44,6 +44,7 @@ setup(
         'cluster': ['dask[distributed]'],
         'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)
         'tune': ['optuna==5.1.0', 'cmaes==0.13.1'],  # twmr tune: TPE and CMA-ES samplers
+        'mujoco': ['mujoco==4.0.0'],  # plant_node.engine: mujoco (twmr_sim/plant/mujoco_plant)
     },
     zip_safe=True,
     maintainer='twmr developers',
