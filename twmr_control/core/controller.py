@@ -7,10 +7,19 @@ One step, from a measured state z = [v, ω], pose (x, y, φ) and the reference R
     e = [e1, e2, e3]                                    Eq. 13
     z_d = [v_R cos e3 + C1 e1,
            ω_R + C2 v_R e2 + C3 sin e3]                 Eq. 18 (NOTES §3: exactly as written)
-    ż_d = chain rule through Eq. 14 with the measured v, ω   (NOTES §3)
+    ż_d = chain rule through Eq. 14 with the measured v, ω   (NOTES §3), below
     e_v = z_d − z,   S = e_v + K_v ∫ e_v dt              Eq. 20-21, integral from 0
     u = Q S + P sw(S) + K_v e_v                          Eq. 24, sw = sign | sat(S/Φ) | tanh(S/Φ)
     τ = M̂ T (ż_d + u) + V̂ T z                           consistent Eq. 10 (NOTES §1)
+
+ż_d, differentiating Eq. 18 along Eq. 14 (ė from the measured v, ω):
+
+    v̇_d = v̇_R cos e3 − v_R sin e3 · ė3 + C1 ė1                         (Eq. 18a')
+    ω̇_d = ω̇_R + C2 (v̇_R e2 + v_R ė2) + C3 cos e3 · ė3                  (Eq. 18b')
+
+The v̇_R, ω̇_R terms (the reference's accelerations, ``ReferenceAccel``) are used when the
+reference carries them and ``accel_feedforward`` is on; without them they are left out,
+as NOTES §3 does for the paper's constant-speed path, with the same arithmetic as before.
 
 Baselines with the same kinematic controller and computed-torque structure:
 ``computed_torque`` u = K_v e_v, and ``computed_torque_high_gain`` u = (Q + K_v) e_v, the same
@@ -37,7 +46,7 @@ from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import ROBOT_PARAMS, RobotParameters
 from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
 from twmr_control.core.tracking import tracking_error, tracking_error_rate
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
 
 LAWS = ('ismc', 'computed_torque', 'computed_torque_high_gain')
 SWITCHING = ('sign', 'sat', 'tanh')
@@ -76,6 +85,7 @@ class ControllerConfig:
         torque_limit_nm: per-wheel command limit [N·m]; 0 = none.
         rate_hz: nominal control rate [Hz] (NOTES §5: 100 Hz).
         torque_map: G = M̂T and H = V̂₀T; derived from ``model`` unless given.
+        accel_feedforward: Use the reference's (v̇_R, ω̇_R) in ż_d when given (Eq. 18').
     """
 
     gains: Gains
@@ -86,6 +96,7 @@ class ControllerConfig:
     torque_limit_nm: float = 0.0
     rate_hz: float = 100.0
     torque_map: Optional[TorqueMap] = field(default=None, repr=False, compare=False)
+    accel_feedforward: bool = True
 
     def __post_init__(self) -> None:
         if self.torque_map is None:  # a batch passes the stacked maps of its variants
@@ -123,6 +134,8 @@ CONTROLLER_SCHEMA = Schema('controller_node', (
           'boundary layer width Phi of sat / tanh [units of S]', 0.0, 1.0e3, low_open=True),
     Param('torque_limit_nm', 'double', FROM_CONFIG, 'per-wheel torque limit [N m], 0 = none',
           0.0, 1.0e4),
+    Param('accel_feedforward', 'bool', True, 'use the reference\'s accelerations '
+          '(reference_accel) in dz_d/dt when they come'),
     Param('odom_timeout_s', 'double', 0.5,
           'no odometry this long (steady clock): zero torque, integral frozen [s]', 0.001,
           3600.0),
@@ -161,7 +174,7 @@ def controller_config_from_parameters(flat: Mapping[str, Any],
                     P=tuple(gains['P']), K_v=tuple(gains['K_v'])),
         model=model, law=values['law'], switching=values['switching'],
         boundary_layer=values['boundary_layer'], torque_limit_nm=values['torque_limit_nm'],
-        rate_hz=values['control_rate_hz'])
+        rate_hz=values['control_rate_hz'], accel_feedforward=values['accel_feedforward'])
 
 
 class ControlOutput(NamedTuple):
@@ -236,6 +249,7 @@ class Measurement(NamedTuple):
 
 def control_step(state: ControllerState, config: ControllerConfig, t: float,
                  measured: Measured, reference: ReferencePoint,
+                 reference_accel: Optional[ReferenceAccel] = None,
                  xp: Any = SCALAR) -> ControlOutput:
     """One control step at time t [s] (module docstring); updates ``state``.
 
@@ -245,6 +259,7 @@ def control_step(state: ControllerState, config: ControllerConfig, t: float,
         t: Stamp of the measurement [s]; must not decrease between calls.
         measured: Pose of M in odom [m, m, rad] and body velocities [m/s, rad/s].
         reference: The reference R at t: pose in odom and (v_r, ω_r).
+        reference_accel: (v̇_r [m/s²], ω̇_r [rad/s²]) of R at t; None: left out of ż_d.
         xp: ``SCALAR`` for floats, ``NUMPY`` for batch arrays.
 
     Returns:
@@ -259,8 +274,12 @@ def control_step(state: ControllerState, config: ControllerConfig, t: float,
     v_d = v_r * cos_e3 + c1 * e1                       # Eq. 18
     omega_d = omega_r + c2 * v_r * e2 + c3 * sin_e3
     de1, de2, de3 = tracking_error_rate(e1, e2, e3, v, omega, v_r, omega_r, xp)
-    dv_d = -v_r * sin_e3 * de3 + c1 * de1              # NOTES §3
+    dv_d = -v_r * sin_e3 * de3 + c1 * de1              # Eq. 18' (NOTES §3)
     domega_d = c2 * v_r * de2 + c3 * cos_e3 * de3
+    if reference_accel is not None and config.accel_feedforward:
+        dv_r, domega_r = reference_accel
+        dv_d = dv_d + dv_r * cos_e3
+        domega_d = domega_d + domega_r + c2 * dv_r * e2
     e_v1, e_v2 = v_d - v, omega_d - omega              # Eq. 20
     kv1, kv2 = gains.K_v
 

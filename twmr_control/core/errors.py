@@ -14,3 +14,7 @@ class ParameterError(TwmrError, ValueError):
 
 class ConfigFileError(TwmrError):
     """A configuration file cannot be read or does not have the expected layout."""
+
+
+class PathError(TwmrError, ValueError):
+    """A path or plan cannot be followed (too few or repeated points, an unreachable corner)."""

@@ -23,7 +23,7 @@ import math
 from typing import Callable, NamedTuple, Optional, Tuple
 
 from twmr_control.core.reference import ReferenceBuffer
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferencePoint
 
 
 class Odometry(NamedTuple):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import Dict, Optional, Tuple
 
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferencePoint
 
 NS_PER_S = 1_000_000_000
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferencePoint
 
 
 class TrajectoryClock:

@@ -39,7 +39,7 @@ from twmr_control.core.errors import ParameterError
 from twmr_control.core.pairing import Odometry as OdometrySample
 from twmr_control.core.pairing import OdometryPairing, Pair
 from twmr_control.core.time import NS_PER_S
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferencePoint
 from twmr_control.ros.conversions import read_odometry
 from twmr_control.ros.node import (
     ACCEPT,

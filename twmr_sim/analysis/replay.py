@@ -19,7 +19,7 @@ from twmr_control.core.controller import (
 from twmr_control.core.pairing import Odometry, OdometryPairing, Pair
 from twmr_control.core.parameters import load_parameters, node_parameters
 from twmr_control.core.time import NS_PER_S
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferencePoint
 from twmr_sim.analysis.run_data import (
     bag_path,
     odometry_values,

@@ -76,7 +76,7 @@ def batch_key(scenario: Scenario) -> Tuple[Any, ...]:
     return (scenario.control_period_ns, scenario.steps, plant.step_ns, scenario.trajectory,
             plant.torque_limit_nm, plant.disturbance.kind, controller.law,
             controller.switching, controller.boundary_layer, controller.torque_limit_nm,
-            controller.rate_hz)
+            controller.rate_hz, controller.accel_feedforward)
 
 
 def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
@@ -182,6 +182,7 @@ def simulate_chunk(scenarios: Sequence[Scenario],
     step_s = step_ns * S_PER_NS
     steps = first.steps
     sample = first.trajectory.sample
+    accel = first.trajectory.accel if first.trajectory.has_accel else None
     plant_limit = first.plant.torque_limit_nm
     poses = [s.plant.initial_pose for s in scenarios]
     state = np.zeros((7, size))                 # rows as dynamics.State, updated in place
@@ -231,7 +232,7 @@ def simulate_chunk(scenarios: Sequence[Scenario],
             x, y, phi, v, omega = state[:5]
             point = sample(t)
             command = control_step(controller_state, config, t, Measurement(x, y, phi, v, omega),
-                                   point, xp=NUMPY)
+                                   point, None if accel is None else accel(t), xp=NUMPY)
             tau_r, tau_l = command.tau_r, command.tau_l
             times[row] = t
             reference[:, row] = point.x, point.y, point.phi

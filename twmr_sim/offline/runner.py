@@ -88,6 +88,7 @@ def run_offline(scenario: Scenario) -> RunResult:
     state = ControllerState()
     config = scenario.controller
     sample = scenario.trajectory.sample
+    accel = scenario.trajectory.accel if scenario.trajectory.has_accel else None
     period = scenario.control_period_ns
     steps = scenario.steps
     rows: List[Tuple[float, ...]] = []
@@ -95,7 +96,8 @@ def run_offline(scenario: Scenario) -> RunResult:
     for k in range(steps + 1):
         t = plant.t
         reference = sample(t)
-        output = control_step(state, config, t, Measurement(*plant.state[:5]), reference)
+        output = control_step(state, config, t, Measurement(*plant.state[:5]), reference,
+                              None if accel is None else accel(t))
         rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
                                    (output.tau_r, output.tau_l)))
         if k < steps:
@@ -124,6 +126,7 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
     state = ControllerState()
     config = scenario.controller
     sample = scenario.trajectory.sample
+    accel = scenario.trajectory.accel if scenario.trajectory.has_accel else None
     period = scenario.control_period_ns
     steps = scenario.steps
     rows: List[Tuple[float, ...]] = []
@@ -138,7 +141,7 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
         if measurement is not None:
             stamp = measurement[0] * 1e-9
             output = control_step(state, config, stamp, Measurement(*measurement[1][:5]),
-                                  sample(stamp))
+                                  sample(stamp), None if accel is None else accel(stamp))
             watchdog.command(output.tau_r, output.tau_l)
             s1, s2 = output.s1, output.s2
             controller_steps += 1

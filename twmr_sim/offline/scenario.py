@@ -24,7 +24,7 @@ from twmr_control.core.parameters import (
     paper_config_path,
 )
 from twmr_control.core.time import NS_PER_S, period_ns
-from twmr_control.core.trajectory import Trajectory, trajectory_from_parameters
+from twmr_control.core.trajectory import AnyTrajectory, trajectory_from_parameters
 from twmr_control.core.validation import positive
 from twmr_sim.plant.odometry import odometry_faults_from_parameters, OdometryFaults
 from twmr_sim.plant.simulator import plant_config_from_parameters, PlantConfig
@@ -86,7 +86,7 @@ class Scenario:
 
     plant: PlantConfig
     controller: ControllerConfig
-    trajectory: Trajectory
+    trajectory: AnyTrajectory
     control_period_ns: int
     duration_s: float
     parameters: Dict[str, Flat]

@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter
 from twmr_control.core.controller import ControlOutput
 from twmr_control.core.errors import TwmrError
 from twmr_control.core.parameters import node_parameters
-from twmr_control.core.trajectory import ReferencePoint, Trajectory
+from twmr_control.core.trajectory import AnyTrajectory, ReferencePoint
 from twmr_control.ros.controller_node import ControllerNode
 from twmr_control.ros.path_node import PathNode
 from twmr_sim.offline.outputs import staged_output, write_run_files
@@ -60,7 +60,7 @@ class RunMonitor:
         trajectory: The path node's trajectory (the reference at t_k).
     """
 
-    def __init__(self, trajectory: Trajectory) -> None:
+    def __init__(self, trajectory: AnyTrajectory) -> None:
         self.rows: List[Tuple[float, ...]] = []
         self._sample = trajectory.sample
         self._surfaces = (math.nan, math.nan)

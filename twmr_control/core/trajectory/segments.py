@@ -1,26 +1,26 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The reference trajectory: line and arc segments travelled at constant speed (paper Fig. 3).
+"""Line and arc segments travelled at constant speed from an instant start (paper Fig. 3).
 
 A path is written as segment strings, ``"line LENGTH_M"`` or ``"arc RADIUS_M ANGLE_DEG"``
 (angle signed: positive turns left). Sampling by time gives the reference point R:
 pose (x_r, y_r, φ_r) in the odom frame and its velocities (v_r, ω_r).
 
 Before t = 0 the reference rests at the start; after the end it rests at the end pose
-(v_r = ω_r = 0). At a joint the new segment applies, so ω_r steps there.
+(v_r = ω_r = 0). At a joint the new segment applies, so ω_r steps there. This is the
+paper's trajectory, kept as it was (the paper's run stays bit-identical); smoothed joints and
+speed profiles are ``SegmentPath`` and ``TimedTrajectory``.
 """
 from __future__ import annotations
 
 import bisect
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import math
-from typing import Any, List, Mapping, NamedTuple, Sequence, Tuple
+from typing import List, NamedTuple, Sequence, Tuple
 
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.parameters import subtree
 from twmr_control.core.pose import Pose2D
-from twmr_control.core.robot import ROBOT_PARAMS
-from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
+from twmr_control.core.trajectory.points import AT_REST, ReferenceAccel, ReferencePoint
 from twmr_control.core.validation import positive
 
 
@@ -51,16 +51,6 @@ def _number(word: str, name: str) -> float:
         return float(word)
     except ValueError:
         raise ParameterError(f'{name}: expected a number, got {word!r}') from None
-
-
-class ReferencePoint(NamedTuple):
-    """The reference R at one time: pose [m, m, rad] in odom, v_r [m/s], ω_r [rad/s]."""
-
-    x: float
-    y: float
-    phi: float
-    v: float
-    omega: float
 
 
 @dataclass(frozen=True)
@@ -122,6 +112,16 @@ class Trajectory:
         x, y, phi = _advance(start[0], start[1], start[2], segment.curvature, travelled)
         return ReferencePoint(x, y, phi, self.speed, self.speed * segment.curvature)
 
+    has_accel = False  # v̇_r = 0; the steps of ω_r at the joints are not representable
+
+    def accel(self, t: float) -> ReferenceAccel:
+        """(v̇_r, ω̇_r) at t [s]: zero (constant speed; the joints' Diracs are left out)."""
+        return AT_REST
+
+    def arc_length(self, t: float) -> float:
+        """The distance travelled along the path at t [s] [m]."""
+        return min(max(self.speed * t, 0.0), self.length)
+
     def poses(self, spacing: float = 0.05) -> List[Tuple[float, float, float]]:
         """Poses every ``spacing`` [m] along the path and at its end, for nav_msgs/Path."""
         count = max(1, math.ceil(self.length / spacing))
@@ -139,42 +139,3 @@ def _advance(x: float, y: float, phi: float, curvature: float,
     return (x + (math.sin(end_phi) - math.sin(phi)) / curvature,
             y - (math.cos(end_phi) - math.cos(phi)) / curvature,
             end_phi)
-
-
-PATH_SCHEMA = Schema('path_node', (
-    Param('control_rate_hz', 'double', FROM_CONFIG, 'reference publishing rate [Hz]', 1.0,
-          10000.0, read_only=True),
-    *group('robot', (replace(param, description='(not used by the path) ' + param.description,
-                             read_only=True) for param in ROBOT_PARAMS)),
-    Param('start.x', 'double', FROM_CONFIG, 'start of R: x [m]', read_only=True),
-    Param('start.y', 'double', FROM_CONFIG, 'start of R: y [m]', read_only=True),
-    Param('start.phi_deg', 'double', FROM_CONFIG, 'start heading of R [deg]', read_only=True),
-    Param('speed_mps', 'double', FROM_CONFIG, 'constant reference speed v_r [m/s]', 0.0, 100.0,
-          low_open=True, read_only=True),
-    Param('segments', 'string_array', FROM_CONFIG, 'the path: "line LENGTH_M" or "arc RADIUS_M '
-          'ANGLE_DEG" (left > 0)', read_only=True),
-    Param('frame_id', 'string', 'odom', 'frame of the reference and the path', read_only=True),
-    Param('path_spacing_m', 'double', 0.05, 'spacing of the poses in nav_msgs/Path [m]', 1e-4,
-          100.0, read_only=True),
-    Param('hold_on_controller_timeout', 'bool', True, 'hold the trajectory while the '
-          'controller reports no odometry (controller_node/active)', read_only=True),
-))
-
-
-def trajectory_from_parameters(flat: Mapping[str, Any], prefix: str = 'path_node') -> Trajectory:
-    """The reference trajectory from the path node's parameters.
-
-    Args:
-        flat: Dotted names to values; checked against ``PATH_SCHEMA``.
-        prefix: What parameter names are reported under (the node's name).
-
-    Raises:
-        ParameterError: An unknown, missing or bad parameter, named ``PREFIX.NAME``.
-    """
-    values = PATH_SCHEMA.check(flat, prefix)
-    if not values['segments']:
-        raise ParameterError(f'{prefix}.segments: expected a list of "line LENGTH_M" / '
-                             '"arc RADIUS_M ANGLE_DEG" strings, got []')
-    start = Pose2D.from_mapping(subtree(values, 'start'), f'{prefix}.start')
-    return Trajectory.from_strings(start, values['speed_mps'], values['segments'],
-                                   f'{prefix}.segments')
