@@ -247,6 +247,38 @@ class Measurement(NamedTuple):
     omega: Any  # angular velocity [rad/s]
 
 
+def kinematic_law(gains: Gains, measured: Measured, reference: ReferencePoint,
+                  reference_accel: Optional[ReferenceAccel] = None, xp: Any = SCALAR
+                  ) -> Tuple[Any, Any, Any, Any, Any, Any, Any]:
+    """The tracking error, z_d (Eq. 18) and ż_d (Eq. 18'), from the measured state.
+
+    Args:
+        gains: C1, C2, C3.
+        measured: Pose of M in odom [m, m, rad] and body velocities [m/s, rad/s].
+        reference: R: pose in odom and (v_r, ω_r).
+        reference_accel: (v̇_r, ω̇_r) [m/s², rad/s²]; None: left out (NOTES §3).
+        xp: ``SCALAR`` for floats, ``NUMPY`` for batch arrays.
+
+    Returns:
+        (e1, e2, e3, v_d, ω_d, v̇_d, ω̇_d) [m, m, rad, m/s, rad/s, m/s², rad/s²].
+    """
+    x, y, phi, v, omega = measured.x, measured.y, measured.phi, measured.v, measured.omega
+    x_r, y_r, phi_r, v_r, omega_r = reference
+    c1, c2, c3 = gains.C1, gains.C2, gains.C3
+    e1, e2, e3 = tracking_error(x, y, phi, x_r, y_r, phi_r, xp)
+    cos_e3, sin_e3 = xp.cos(e3), xp.sin(e3)
+    v_d = v_r * cos_e3 + c1 * e1                       # Eq. 18
+    omega_d = omega_r + c2 * v_r * e2 + c3 * sin_e3
+    de1, de2, de3 = tracking_error_rate(e1, e2, e3, v, omega, v_r, omega_r, xp)
+    dv_d = -v_r * sin_e3 * de3 + c1 * de1              # Eq. 18' (NOTES §3)
+    domega_d = c2 * v_r * de2 + c3 * cos_e3 * de3
+    if reference_accel is not None:                    # the v̇_r, ω̇_r terms of Eq. 18'
+        dv_r, domega_r = reference_accel
+        dv_d = dv_d + dv_r * cos_e3
+        domega_d = domega_d + domega_r + c2 * dv_r * e2
+    return e1, e2, e3, v_d, omega_d, dv_d, domega_d
+
+
 def control_step(state: ControllerState, config: ControllerConfig, t: float,
                  measured: Measured, reference: ReferencePoint,
                  reference_accel: Optional[ReferenceAccel] = None,
@@ -265,21 +297,11 @@ def control_step(state: ControllerState, config: ControllerConfig, t: float,
     Returns:
         The command and the quantities behind it.
     """
-    x, y, phi, v, omega = measured.x, measured.y, measured.phi, measured.v, measured.omega
-    x_r, y_r, phi_r, v_r, omega_r = reference
+    v, omega = measured.v, measured.omega
     gains = config.gains
-    c1, c2, c3 = gains.C1, gains.C2, gains.C3
-    e1, e2, e3 = tracking_error(x, y, phi, x_r, y_r, phi_r, xp)
-    cos_e3, sin_e3 = xp.cos(e3), xp.sin(e3)
-    v_d = v_r * cos_e3 + c1 * e1                       # Eq. 18
-    omega_d = omega_r + c2 * v_r * e2 + c3 * sin_e3
-    de1, de2, de3 = tracking_error_rate(e1, e2, e3, v, omega, v_r, omega_r, xp)
-    dv_d = -v_r * sin_e3 * de3 + c1 * de1              # Eq. 18' (NOTES §3)
-    domega_d = c2 * v_r * de2 + c3 * cos_e3 * de3
-    if reference_accel is not None and config.accel_feedforward:
-        dv_r, domega_r = reference_accel
-        dv_d = dv_d + dv_r * cos_e3
-        domega_d = domega_d + domega_r + c2 * dv_r * e2
+    e1, e2, e3, v_d, omega_d, dv_d, domega_d = kinematic_law(
+        gains, measured, reference,
+        reference_accel if config.accel_feedforward else None, xp)
     e_v1, e_v2 = v_d - v, omega_d - omega              # Eq. 20
     kv1, kv2 = gains.K_v
 
