@@ -21,7 +21,7 @@ from twmr_sim.offline.scenario import Scenario
 
 METRIC_KEYS = {'settling_time_s', 'error_rms_mm', 'error_max_mm', 'heading_error_rms_deg',
                'v_mean_mm_s', 'v_std_mm_s', 'v_peak_mm_s', 'torque_peak_nm', 'torque_rms_nm',
-               'torque_tv_nm_s', 'duration_s', 'wall_s', 'real_time_factor'}
+               'torque_tv_nm_s', 'time_to_goal_s', 'duration_s', 'wall_s', 'real_time_factor'}
 CSV_HEADER = 't,x,y,phi,v,omega,x_r,y_r,phi_r,v_r,omega_r,e1,e2,e3,s1,s2,tau_r,tau_l'
 
 

@@ -42,6 +42,7 @@ from typing import Any, Mapping, NamedTuple, Optional, Protocol, Tuple
 
 from twmr_control.core.array_math import SCALAR
 from twmr_control.core.dynamics import TorqueMap
+from twmr_control.core.goal import GOAL_PARAMS, GoalTolerance
 from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import ROBOT_PARAMS, RobotParameters
 from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
@@ -86,6 +87,7 @@ class ControllerConfig:
         rate_hz: nominal control rate [Hz] (NOTES §5: 100 Hz).
         torque_map: G = M̂T and H = V̂₀T; derived from ``model`` unless given.
         accel_feedforward: Use the reference's (v̇_R, ω̇_R) in ż_d when given (Eq. 18').
+        goal: The goal check's tolerances (``goal``).
     """
 
     gains: Gains
@@ -97,6 +99,7 @@ class ControllerConfig:
     rate_hz: float = 100.0
     torque_map: Optional[TorqueMap] = field(default=None, repr=False, compare=False)
     accel_feedforward: bool = True
+    goal: GoalTolerance = GoalTolerance()
 
     def __post_init__(self) -> None:
         if self.torque_map is None:  # a batch passes the stacked maps of its variants
@@ -136,6 +139,7 @@ CONTROLLER_SCHEMA = Schema('controller_node', (
           0.0, 1.0e4),
     Param('accel_feedforward', 'bool', True, 'use the reference\'s accelerations '
           '(reference_accel) in dz_d/dt when they come'),
+    *GOAL_PARAMS,
     Param('odom_timeout_s', 'double', 0.5,
           'no odometry this long (steady clock): zero torque, integral frozen [s]', 0.001,
           3600.0),
@@ -174,7 +178,9 @@ def controller_config_from_parameters(flat: Mapping[str, Any],
                     P=tuple(gains['P']), K_v=tuple(gains['K_v'])),
         model=model, law=values['law'], switching=values['switching'],
         boundary_layer=values['boundary_layer'], torque_limit_nm=values['torque_limit_nm'],
-        rate_hz=values['control_rate_hz'], accel_feedforward=values['accel_feedforward'])
+        rate_hz=values['control_rate_hz'], accel_feedforward=values['accel_feedforward'],
+        goal=GoalTolerance(values['goal_xy_tolerance'], values['goal_yaw_tolerance'],
+                           values['goal_stopped_velocity']))
 
 
 class ControlOutput(NamedTuple):

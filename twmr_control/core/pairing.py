@@ -14,6 +14,8 @@ through this one class. The rules:
   stamp waits for it. One message waits at a time: of it and a newer one the older is dropped
   as stale, and the wait goes on from when it began, so that under a stalled reference stream
   the ``reference_timeout_s`` fallback (the latest reference carried forward) still fires.
+- The reference's accelerations (``add_accel``), once any came, are part of "the reference of
+  a stamp": exact sync waits for both; a carried reference takes the latest, held.
 - A message still waiting when a newer one is computed, or at an odometry timeout, is dropped:
   nothing is ever computed after a newer stamp.
 """
@@ -23,7 +25,7 @@ import math
 from typing import Callable, NamedTuple, Optional, Tuple
 
 from twmr_control.core.reference import ReferenceBuffer
-from twmr_control.core.trajectory.points import ReferencePoint
+from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
 
 
 class Odometry(NamedTuple):
@@ -38,10 +40,14 @@ class Odometry(NamedTuple):
 
 
 class Pair(NamedTuple):
-    """An odometry message to compute, with the reference valid at its stamp."""
+    """An odometry message to compute, with the reference valid at its stamp.
+
+    ``accel``: the reference's accelerations, None when the reference carries none.
+    """
 
     odometry: Odometry
     reference: ReferencePoint
+    accel: Optional[ReferenceAccel] = None
 
 
 # A drop notice: (kind, one-line text). Kinds: 'nonfinite', 'stale', 'reference', 'noref',
@@ -94,10 +100,28 @@ class OdometryPairing:
             self.notice('reference', 'dropped a non-finite reference')
             return None
         self.references.add(t_ns, reference)
-        if self.pending is not None and (not self.exact or t_ns >= self.pending[0].t_ns):
+        if self.pending is not None and (not self.exact or (
+                t_ns >= self.pending[0].t_ns and (t_ns != self.pending[0].t_ns
+                                                  or self.references.has(t_ns)))):
             odometry = self.pending[0]
             self.pending = None
             return self._pair(odometry, now_s)
+        return None
+
+    def add_accel(self, t_ns: int, accel: ReferenceAccel, now_s: float) -> Optional[Pair]:
+        """The accelerations of the reference stamped ``t_ns``, received at ``now_s`` [s].
+
+        Returns:
+            The waiting odometry with its reference, when it can go now.
+        """
+        if not all(map(math.isfinite, accel)):
+            self.notice('reference', 'dropped non-finite reference accelerations')
+            return None
+        self.references.add_accel(t_ns, accel)
+        pending = self.pending
+        if pending is not None and self.exact and self.references.has(pending[0].t_ns):
+            self.pending = None
+            return self._pair(pending[0], now_s)
         return None
 
     def add_odometry(self, odometry: Odometry, now_s: float) -> Optional[Pair]:
@@ -171,7 +195,7 @@ class OdometryPairing:
             self._drop_stale(self.pending[0].t_ns, f'older than {t_ns * 1e-9:.3f} s, computed '
                                                    'while it waited')
             self.pending = None
-        return Pair(odometry, reference)
+        return Pair(odometry, reference, self.references.accel_at(t_ns))
 
     def _wait(self, odometry: Odometry, now_s: float) -> None:
         """Make ``odometry`` the one waiting message (module docstring)."""

@@ -4,13 +4,15 @@
 
 The reference with the same stamp when there is one (lockstep simulation); otherwise the
 latest reference carried forward (or back) to t along its own constant (v_r, ω_r).
+The accelerations of R (``ReferenceAccel``, a stream of their own) go with the reference
+used: those of the same stamp, or the latest, held, when the reference is carried.
 """
 from __future__ import annotations
 
 import math
 from typing import Dict, Optional, Tuple
 
-from twmr_control.core.trajectory.points import ReferencePoint
+from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
 
 NS_PER_S = 1_000_000_000
 
@@ -32,8 +34,10 @@ class ReferenceBuffer:
 
     def __init__(self, capacity: int = 256) -> None:
         self._by_stamp: Dict[int, ReferencePoint] = {}
+        self._accel_by_stamp: Dict[int, ReferenceAccel] = {}
         self._capacity = capacity
         self.latest: Optional[Tuple[int, ReferencePoint]] = None
+        self.latest_accel: Optional[Tuple[int, ReferenceAccel]] = None
 
     def add(self, t_ns: int, reference: ReferencePoint) -> None:
         """Keep ``reference``, stamped ``t_ns`` [ns]; the oldest half goes when full."""
@@ -44,9 +48,29 @@ class ReferenceBuffer:
         if self.latest is None or t_ns >= self.latest[0]:
             self.latest = (t_ns, reference)
 
+    def add_accel(self, t_ns: int, accel: ReferenceAccel) -> None:
+        """Keep the accelerations of the reference stamped ``t_ns`` [ns]."""
+        self._accel_by_stamp[t_ns] = accel
+        if len(self._accel_by_stamp) > self._capacity:
+            for stamp in sorted(self._accel_by_stamp)[:self._capacity // 2]:
+                del self._accel_by_stamp[stamp]
+        if self.latest_accel is None or t_ns >= self.latest_accel[0]:
+            self.latest_accel = (t_ns, accel)
+
     def has(self, t_ns: int) -> bool:
-        """Whether a reference stamped exactly ``t_ns`` [ns] is kept."""
-        return t_ns in self._by_stamp
+        """Whether the reference stamped ``t_ns`` [ns] is kept (with its accelerations, if any)."""
+        return t_ns in self._by_stamp and (self.latest_accel is None
+                                           or t_ns in self._accel_by_stamp)
+
+    def accel_at(self, t_ns: int) -> Optional[ReferenceAccel]:
+        """The accelerations that go with the reference at ``t_ns`` [ns] (module docstring).
+
+        None when none ever came: the reference carries none.
+        """
+        exact = self._accel_by_stamp.get(t_ns)
+        if exact is not None:
+            return exact
+        return None if self.latest_accel is None else self.latest_accel[1]
 
     def at(self, t_ns: int, max_gap_ns: Optional[int] = None) -> Optional[ReferencePoint]:
         """The reference valid at ``t_ns`` [ns] (module docstring), or None.

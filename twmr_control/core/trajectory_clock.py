@@ -55,6 +55,16 @@ class TrajectoryClock:
         self.held_at_ns = None
         return held_ns
 
+    def restart(self, now_ns: int) -> None:
+        """τ = 0 at ``now_ns`` (a new trajectory), still held if it was (then 0 at resume)."""
+        self._start_ns = self._origin_ns = now_ns
+        if self.held_at_ns is not None:
+            self.held_at_ns = now_ns
+
+    def node_time_ns(self, tau_ns: int) -> int:
+        """The node time [ns] at which τ = ``tau_ns`` (if not held from now until then)."""
+        return tau_ns + self._origin_ns
+
     def time_ns(self, now_ns: int) -> int:
         """τ [ns] at node time ``now_ns``."""
         return (now_ns if self.held_at_ns is None else self.held_at_ns) - self._origin_ns

@@ -5,12 +5,20 @@
 Topics (relative names, so namespaces and remaps work):
     odom (nav_msgs/Odometry, in): pose of M in odom, twist (v, ω) in base_link.
     reference (nav_msgs/Odometry, in, transient local): R and (v_r, ω_r).
+    reference_accel (geometry_msgs/AccelStamped, in, transient local): (v̇_r, ω̇_r) of the
+        reference of the same stamp, in linear.x and angular.z; used in ż_d (Eq. 18') when
+        ``accel_feedforward``. None ever: ż_d as NOTES §3.
     wheel_torques (std_msgs/Float64MultiArray, out): [τ_right, τ_left] [N·m]; remap to
         /effort_controller/commands for a ros2_control JointGroupEffortController.
     ~/state (std_msgs/Float64MultiArray, out): the step's internals and the reference used;
         ``layout.dim[0].label`` names the fields (``STATE_FIELDS``).
     ~/active (std_msgs/Bool, out, transient local): True from the first step, False from an
         odometry timeout until odometry is back.
+    path_node/goal (geometry_msgs/PoseStamped, in, transient local): the end of the
+        trajectory, stamped with the time the reference gets there.
+    ~/goal_reached (std_msgs/Bool, out, transient local): False, then True at the first
+        step from the goal's stamp on that is at the goal (``twmr_control.core.goal``, with
+        ``goal_*``); False again on a new goal.
 
 Service ~/reset (std_srvs/Trigger) clears the integral. Parameters: ``CONTROLLER_SCHEMA``.
 Which odometry is computed with which reference: ``twmr_control.core.pairing``. How odom is
@@ -23,6 +31,7 @@ import math
 import time
 from typing import Any, Callable, Dict, List, Optional
 
+from geometry_msgs.msg import AccelStamped, PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
@@ -36,11 +45,12 @@ from twmr_control.core.controller import (
     ControlOutput,
 )
 from twmr_control.core.errors import ParameterError
+from twmr_control.core.goal import at_goal
 from twmr_control.core.pairing import Odometry as OdometrySample
 from twmr_control.core.pairing import OdometryPairing, Pair
 from twmr_control.core.time import NS_PER_S
-from twmr_control.core.trajectory.points import ReferencePoint
-from twmr_control.ros.conversions import read_odometry
+from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
+from twmr_control.ros.conversions import read_accel, read_odometry, stamp_to_ns
 from twmr_control.ros.node import (
     ACCEPT,
     CONTROL_QOS,
@@ -55,11 +65,11 @@ from twmr_control.ros.node import (
 
 # t [s] is for reading; stamp_sec and stamp_nanosec give the odometry stamp exactly (a float
 # t loses ~240 ns at wall-clock times), step counts the state messages (0, 1, …) so that a
-# reader sees one it missed.
+# reader sees one it missed. dv_r, domega_r: the reference's accelerations used (NaN: none).
 STATE_FIELDS = ('t', 'e1', 'e2', 'e3', 'v_d', 'omega_d', 'e_v1', 'e_v2', 's1', 's2', 'u1', 'u2',
                 'tau_r', 'tau_l', 'x_r', 'y_r', 'phi_r', 'v_r', 'omega_r', 'saturated',
                 'dropped_nonfinite', 'dropped_stale', 'odom_timeouts', 'stamp_sec',
-                'stamp_nanosec', 'step')
+                'stamp_nanosec', 'step', 'dv_r', 'domega_r')
 WARN_PERIOD_S = 1.0
 OutputListener = Callable[[int, OdometrySample, ReferencePoint, ControlOutput], None]
 
@@ -80,8 +90,16 @@ class ControllerNode(TwmrNode):
         self._state_pub = self.publisher(Float64MultiArray, '~/state', STREAM_QOS)
         self._active_pub = self.publisher(Bool, '~/active', LATCHED_QOS)
         self._active = False
+        self._goal_pub = self.publisher(Bool, '~/goal_reached', LATCHED_QOS)
+        self._goal_ns: Optional[int] = None
+        self.goal_reached = False
+        self.published_goal_reached = 0
+        self._publish_goal_reached(False)
+        self.subscription(PoseStamped, 'path_node/goal', self._on_goal, LATCHED_QOS)
         self._subscribe_odometry()
         self.subscription(Odometry, 'reference', self._on_reference, LATCHED_QOS)
+        self.subscription(AccelStamped, 'reference_accel', self._on_reference_accel,
+                          LATCHED_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.05, self._check_timeouts, clock=self._steady)
@@ -171,6 +189,29 @@ class ControllerNode(TwmrNode):
         self._compute(self.pairing.add_reference(t_ns, ReferencePoint(*values),
                                                  time.monotonic()))
 
+    def _publish_goal_reached(self, reached: bool) -> None:
+        self.goal_reached = reached
+        self._goal_pub.publish(Bool(data=reached))
+        self.published_goal_reached += 1
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        self._goal_ns = stamp_to_ns(msg.header.stamp)
+        if self.goal_reached:
+            self._publish_goal_reached(False)
+
+    def _check_goal(self, t_ns: int, odometry: OdometrySample,
+                    reference: ReferencePoint) -> None:
+        if self._goal_ns is None or self.goal_reached or t_ns < self._goal_ns:
+            return
+        if at_goal(*odometry[1:], *reference, self.config.goal):
+            self._publish_goal_reached(True)
+            self.get_logger().info(f'goal reached at t = {t_ns * 1e-9:.3f} s')
+
+    def _on_reference_accel(self, msg: AccelStamped) -> None:
+        t_ns, dv, domega = read_accel(msg)
+        self._compute(self.pairing.add_accel(t_ns, ReferenceAccel(dv, domega),
+                                             time.monotonic()))
+
     def _on_odometry(self, msg: Odometry) -> None:
         odometry = OdometrySample(*read_odometry(msg))
         if not self.pairing.accept(odometry):
@@ -185,10 +226,10 @@ class ControllerNode(TwmrNode):
     def _compute(self, pair: Optional[Pair]) -> None:
         if pair is None:
             return
-        odometry, reference = pair
+        odometry, reference, accel = pair
         t_ns = odometry.t_ns
         t = t_ns * 1e-9
-        output = control_step(self.state, self.config, t, odometry, reference)
+        output = control_step(self.state, self.config, t, odometry, reference, accel)
         tau_r, tau_l = output.tau_r, output.tau_l
         if not (math.isfinite(tau_r) and math.isfinite(tau_l)):  # never publish NaN/Inf
             self.pairing.dropped_nonfinite += 1
@@ -203,11 +244,13 @@ class ControllerNode(TwmrNode):
                                 output.u2, tau_r, tau_l, *reference, float(output.saturated),
                                 float(self.dropped_nonfinite), float(self.dropped_stale),
                                 float(self.odom_timeouts), float(t_ns // NS_PER_S),
-                                float(t_ns % NS_PER_S), float(self.published_states)]
+                                float(t_ns % NS_PER_S), float(self.published_states),
+                                *(accel if accel is not None else (math.nan, math.nan))]
         self._state_pub.publish(self._state_msg)
         self.published_states += 1
         if not self._active:
             self._set_active(True)
+        self._check_goal(t_ns, odometry, reference)
         for listener in self.output_listeners:
             listener(t_ns, odometry, reference, output)
 

@@ -53,3 +53,16 @@ def read_odometry(msg: Any) -> Tuple[int, float, float, float, float, float]:
     return (stamp_to_ns(msg.header.stamp), pose.position.x, pose.position.y,
             quaternion_to_yaw(pose.orientation), msg.twist.twist.linear.x,
             msg.twist.twist.angular.z)
+
+
+def fill_accel(msg: Any, t_ns: int, dv: float, domega: float) -> Any:
+    """geometry_msgs/AccelStamped: v̇ [m/s²] in linear.x, ω̇ [rad/s²] in angular.z."""
+    ns_to_stamp(msg.header.stamp, t_ns)
+    msg.accel.linear.x = dv
+    msg.accel.angular.z = domega
+    return msg
+
+
+def read_accel(msg: Any) -> Tuple[int, float, float]:
+    """(t [ns], v̇ [m/s²], ω̇ [rad/s²]) from geometry_msgs/AccelStamped."""
+    return stamp_to_ns(msg.header.stamp), msg.accel.linear.x, msg.accel.angular.z

@@ -77,9 +77,11 @@ def draw_figures(data: RunData, folder: Path) -> List[Tuple[str, str]]:
     ax.plot(t, 1e3 * c('v_r'), color='tab:blue', lw=1.0, label='v_r')
     steady = t > 10.0
     if steady.any():
+        # the robot's steady range and the whole reference (a profile from or to rest)
         low, high = np.percentile(1e3 * c('v')[steady], [0.5, 99.5])
         pad = max(2.0, 0.2 * (high - low))
-        ax.set_ylim(min(low, 1e3 * c('v_r')[steady].min()) - pad, high + pad)
+        low, high = min(low, 1e3 * c('v_r').min()), max(high, 1e3 * c('v_r').max())
+        ax.set_ylim(low - pad, high + pad)
     ax.set_xlabel('t [s]')
     ax.set_ylabel('linear velocity [mm/s]')
     ax.grid(alpha=0.3)

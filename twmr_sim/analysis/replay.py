@@ -19,7 +19,7 @@ from twmr_control.core.controller import (
 from twmr_control.core.pairing import Odometry, OdometryPairing, Pair
 from twmr_control.core.parameters import load_parameters, node_parameters
 from twmr_control.core.time import NS_PER_S
-from twmr_control.core.trajectory.points import ReferencePoint
+from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
 from twmr_sim.analysis.run_data import (
     bag_path,
     odometry_values,
@@ -37,8 +37,9 @@ REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R us
 Torque = Tuple[float, float]
 # (stamp [ns], replayed torque, recorded torque or None) [N·m]
 Replayed = Tuple[int, Torque, Optional[Torque]]
-# A ~/state row: stamp [ns], R used, integral zero (S = e_v), number of the state message
-StateStep = Tuple[int, ReferencePoint, bool, float]
+# A ~/state row: stamp [ns], R used, integral zero (S = e_v), number of the state message,
+# the reference's accelerations used (None: none)
+StateStep = Tuple[int, ReferencePoint, bool, float, Optional[ReferenceAccel]]
 # A recorded odom or reference message: is a reference, log time [ns], stamp [ns], values
 Recorded = Tuple[bool, int, int, Values]
 
@@ -118,7 +119,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
                 if 'x_r' in row and 'step' in row:
                     steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
                                   row['s1'] == row['e_v1'] and row['s2'] == row['e_v2'],
-                                  row['step']))
+                                  row['step'], _accel_of(row)))
     if steps:
         measured: Dict[int, Values] = {}
         for _, msg in reader.deserialized([odom]):
@@ -132,11 +133,17 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     messages = [(message.topic == reference, message.log_time_ns, *odometry_values(msg))
                 for message, msg in reader.deserialized([odom, reference])]
     state = ControllerState()
-    for odometry, used in _paired(messages, exact,
+    for odometry, used, _ in _paired(messages, exact,
                                   round(float(flat.get('reference_max_gap_s', 10.0)) * NS_PER_S),
                                   float(flat.get('reference_timeout_s', 0.2))):
         out = control_step(state, config, odometry.t_ns * 1e-9, odometry, used)
         yield odometry.t_ns, (out.tau_r, out.tau_l), recorded.get(odometry.t_ns)
+
+
+def _accel_of(row: Dict[str, float]) -> Optional[ReferenceAccel]:
+    """The reference's accelerations a ``~/state`` row says were used (None: none)."""
+    dv, domega = row.get('dv_r', math.nan), row.get('domega_r', math.nan)
+    return ReferenceAccel(dv, domega) if math.isfinite(dv) and math.isfinite(domega) else None
 
 
 def _paired(messages: List[Recorded], exact: bool, max_gap_ns: int,
@@ -195,7 +202,7 @@ def _follow_state(steps: List[StateStep], measured: Dict[int, Values],
     state = ControllerState()
     known = False  # whether our integral is the controller's
     previous = -1.0
-    for t_ns, used, integral_zero, number in steps:
+    for t_ns, used, integral_zero, number, accel in steps:
         if number != previous + 1:  # the recorder missed a state: unknown until a restart
             known = False
         previous = number
@@ -207,7 +214,7 @@ def _follow_state(steps: List[StateStep], measured: Dict[int, Values],
             known = False
         if not known or values is None:
             continue
-        out = control_step(state, config, t_ns * 1e-9, Measurement(*values), used)
+        out = control_step(state, config, t_ns * 1e-9, Measurement(*values), used, accel)
         torque = (out.tau_r, out.tau_l)
         if not all(map(math.isfinite, torque)):  # the node sends zero and restarts
             torque = (0.0, 0.0)

@@ -164,4 +164,5 @@ class RunData:
         """``compute_metrics`` of the run, with the run's wall time ``wall_s`` [s]."""
         c = self.column
         return compute_metrics(c('t'), c('x'), c('y'), c('phi'), c('v'), c('x_r'), c('y_r'),
-                               c('phi_r'), c('tau_r'), c('tau_l'), wall_s=wall_s)
+                               c('phi_r'), c('tau_r'), c('tau_l'), wall_s=wall_s,
+                               omega=c('omega'), v_r=c('v_r'), omega_r=c('omega_r'))

@@ -76,7 +76,7 @@ def batch_key(scenario: Scenario) -> Tuple[Any, ...]:
     return (scenario.control_period_ns, scenario.steps, plant.step_ns, scenario.trajectory,
             plant.torque_limit_nm, plant.disturbance.kind, controller.law,
             controller.switching, controller.boundary_layer, controller.torque_limit_nm,
-            controller.rate_hz, controller.accel_feedforward)
+            controller.rate_hz, controller.accel_feedforward, controller.goal)
 
 
 def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
@@ -190,14 +190,14 @@ def simulate_chunk(scenarios: Sequence[Scenario],
                                     [p.phi for p in poses])
     advance = plant_hold(coefficients, disturbance, step_s, substeps)
     controller_state = ControllerState()
-    metrics = OnlineMetrics(size)
+    metrics = OnlineMetrics(size, first.controller.goal)
     failed = np.zeros(size, dtype=bool)
     failures: List[Optional[str]] = [None] * size
     failed_at = np.full(size, np.nan)
 
     rows = min(BLOCK_STEPS, steps + 1)
     times = np.empty(rows)
-    reference = np.empty((3, rows))
+    reference = np.empty((5, rows))
     # WATCHED, then the controller's tracking errors (e1, e2, e3) of the same samples
     buffers = np.empty((len(WATCHED) + 3, rows, size))
 
@@ -216,7 +216,8 @@ def simulate_chunk(scenarios: Sequence[Scenario],
             failed[new] = True
         metrics.update(times[:count], block[0], block[1], block[2], block[3],
                        reference[0, :count], reference[1, :count], reference[2, :count],
-                       block[5], block[6], errors=(block[7], block[8], block[9]))
+                       block[5], block[6], errors=(block[7], block[8], block[9]),
+                       omega=block[4], v_r=reference[3, :count], omega_r=reference[4, :count])
         if failed.any():  # finite values from here on: a failed variant stays inert
             state[:, failed] = 0.0
             for name in ('integral1', 'integral2', 'prev_e_v1', 'prev_e_v2'):
@@ -235,7 +236,7 @@ def simulate_chunk(scenarios: Sequence[Scenario],
                                    point, None if accel is None else accel(t), xp=NUMPY)
             tau_r, tau_l = command.tau_r, command.tau_l
             times[row] = t
-            reference[:, row] = point.x, point.y, point.phi
+            reference[:, row] = point.x, point.y, point.phi, point.v, point.omega
             buffers[:5, row] = state[:5]                   # x, y, phi, v, omega
             for slot, value in enumerate((tau_r, tau_l, command.e1, command.e2, command.e3),
                                          start=5):

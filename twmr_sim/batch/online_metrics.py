@@ -9,6 +9,7 @@ from typing import Any, cast, Dict, List, Optional, Tuple
 import numpy as np
 
 from twmr_control.core.array_math import NUMPY
+from twmr_control.core.goal import at_goal, GoalTolerance
 from twmr_control.core.tracking import tracking_error
 from twmr_sim.offline.metrics import SETTLING_BANDS, STEADY_AFTER_S
 
@@ -43,13 +44,18 @@ class OnlineMetrics:
     ``compute_metrics``.
     """
 
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, goal: GoalTolerance = GoalTolerance()) -> None:
         """Start empty.
 
         Args:
             size: number of runs in the batch.
+            goal: the goal tolerances (``metrics.time_to_goal``).
         """
         self.size = size
+        self.goal = goal
+        self.goal_at = np.full(size, np.nan)    # since the reference's last move
+        self.resting_from: Optional[int] = None  # row of the block its rest began (0: before)
+        self.last_pose: Optional[Tuple[float, float, float]] = None
         zeros = np.zeros(size)
         self.samples = 0
         self.t_first: Optional[float] = None
@@ -77,7 +83,8 @@ class OnlineMetrics:
 
     def update(self, t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any,
                phi_r: Any, tau_r: Any, tau_l: Any,
-               errors: Optional[Tuple[Any, Any, Any]] = None) -> None:
+               errors: Optional[Tuple[Any, Any, Any]] = None, omega: Any = None,
+               v_r: Any = None, omega_r: Any = None) -> None:
         """Fold in a window of samples, in time order.
 
         Args:
@@ -94,6 +101,10 @@ class OnlineMetrics:
             errors: (e1, e2, e3) [m, m, rad] of these poses when already known (from
                 ``control_step``), shape (rows, batch); None: ``tracking_error`` of the
                 poses.
+            omega: true angular speed [rad/s], shape (rows, batch); with ``v_r`` and
+                ``omega_r`` (shape (rows,)) for the time to goal, else it stays None.
+            v_r: reference speed [m/s], shape (rows,).
+            omega_r: reference angular speed [rad/s], shape (rows,).
         """
         t = np.asarray(t, dtype=float)
         if t.size == 0:
@@ -133,6 +144,12 @@ class OnlineMetrics:
                                              np.where(pending, t[0], self.settled_at[name]))
             self.pending[name] = violated & (last == last_row)
 
+        if omega is not None and v_r is not None and omega_r is not None:
+            self._update_goal(t, column(x), column(y), column(phi), v, column(omega),
+                              np.asarray(x_r, dtype=float), np.asarray(y_r, dtype=float),
+                              np.asarray(phi_r, dtype=float), np.asarray(v_r, dtype=float),
+                              np.asarray(omega_r, dtype=float))
+
         steady = t > STEADY_AFTER_S
         if not steady.any():
             return
@@ -164,6 +181,34 @@ class OnlineMetrics:
             self.steady_t_first = float(t[start])
         self.steady_t_last = float(t[-1])
         self.steady_samples = total
+
+    def _update_goal(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, phi: np.ndarray,
+                     v: np.ndarray, omega: np.ndarray, x_r: np.ndarray, y_r: np.ndarray,
+                     phi_r: np.ndarray, v_r: np.ndarray, omega_r: np.ndarray) -> None:
+        """``metrics.time_to_goal`` online: the goal time resets when the reference moves."""
+        moving = (v_r != 0.0) | (omega_r != 0.0)
+        previous = np.concatenate([[np.nan] * 3 if self.last_pose is None else self.last_pose])
+        before_x = np.concatenate([[previous[0]], x_r[:-1]])
+        before_y = np.concatenate([[previous[1]], y_r[:-1]])
+        before_phi = np.concatenate([[previous[2]], phi_r[:-1]])
+        changed = (x_r != before_x) | (y_r != before_y) | (phi_r != before_phi)
+        if self.last_pose is None:
+            changed[0] = False
+        moving |= changed
+        self.last_pose = (float(x_r[-1]), float(y_r[-1]), float(phi_r[-1]))
+        rows = np.flatnonzero(moving)
+        start = 0
+        if rows.size:
+            self.goal_at[:] = np.nan
+            start = int(rows[-1]) + 1
+        if start >= t.size:
+            return
+        inside = at_goal(x[start:], y[start:], phi[start:], v[start:], omega[start:],
+                         x_r[start:, None], y_r[start:, None], phi_r[start:, None],
+                         v_r[start:, None], omega_r[start:, None], self.goal)
+        reached = inside.any(axis=0) & np.isnan(self.goal_at)
+        first = np.argmax(inside, axis=0)
+        self.goal_at = np.where(reached, t[start + first], self.goal_at)
 
     def results(self) -> List[Dict[str, Any]]:
         """Return the metrics of each run.
@@ -204,6 +249,7 @@ class OnlineMetrics:
                                    float(self.torque_peak[1, i])],
                 'torque_rms_nm': [float(torque_rms[0, i]), float(torque_rms[1, i])],
                 'torque_tv_nm_s': [_or_none(tv[0, i]), _or_none(tv[1, i])],
+                'time_to_goal_s': _or_none(self.goal_at[i]),
                 'duration_s': float(duration),
                 'wall_s': None,
                 'real_time_factor': None,

@@ -82,7 +82,7 @@ def stack_controllers(scenarios: Sequence[Scenario]) -> ControllerConfig:
         gains=_stack_gains([s.controller.gains for s in scenarios]), model=first.model,
         law=first.law, switching=first.switching,
         boundary_layer=first.boundary_layer, torque_limit_nm=first.torque_limit_nm,
-        rate_hz=first.rate_hz, accel_feedforward=first.accel_feedforward,
+        rate_hz=first.rate_hz, accel_feedforward=first.accel_feedforward, goal=first.goal,
         torque_map=TorqueMap(_stack_entries([m.G for m in maps]),
                              _stack_entries([m.H for m in maps])))
 

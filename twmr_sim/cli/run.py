@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Dict, List
 
@@ -39,15 +40,25 @@ def scenario_overrides(args: argparse.Namespace) -> List[str]:
     return overrides
 
 
+UNTIL_GOAL_EXTRA_S = 60.0  # --until-goal without --duration: the path's duration + this
+
+
 def load_scenario(args: argparse.Namespace) -> Scenario:
     """The Scenario of ``args``: --config, then --scenario over it, then --set/--switching.
+
+    With ``--until-goal`` and no ``--duration`` the cap is the path's duration plus
+    ``UNTIL_GOAL_EXTRA_S``.
 
     Raises:
         ParameterError: A parameter is missing or out of range.
         ConfigFileError: A parameter file cannot be read.
     """
-    return Scenario.load(args.config, scenario_overrides(args), args.duration,
-                         scenario=getattr(args, 'scenario', None))
+    scenario = Scenario.load(args.config, scenario_overrides(args), args.duration,
+                             scenario=getattr(args, 'scenario', None))
+    if getattr(args, 'until_goal', False) and args.duration is None:
+        scenario = replace(scenario,
+                           duration_s=scenario.trajectory.duration + UNTIL_GOAL_EXTRA_S)
+    return scenario
 
 
 def _number(value: Any, digits: int) -> str:
@@ -75,12 +86,17 @@ def handle_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args)  # every parameter is checked before anything is written
     out = args.out or default_run_dir('offline' if args.offline else 'ros')
     if args.offline:
-        result = run_offline(scenario)
+        result = run_offline(scenario, until_goal=args.until_goal)
         metrics = write_run(out, result, scenario)
     else:
         from twmr_sim.ros.graph import run_ros
-        metrics = run_ros(scenario, out, record=not args.no_bag, executor=args.executor)
+        metrics = run_ros(scenario, out, record=not args.no_bag, executor=args.executor,
+                          until_goal=args.until_goal)
     print(summary(metrics))
+    if args.until_goal:
+        goal = metrics.get('time_to_goal_s')
+        print('goal not reached by the end of the run' if goal is None
+              else f'goal reached at {goal:.2f} s')
     print(f'outputs in {out}/')
     return 0
 
@@ -95,6 +111,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--offline', action='store_true', help='pure Python, no ROS graph')
     parser.add_argument('--out', type=Path, default=None, metavar='DIR',
                         help='output folder (default: runs/<time>-<mode>)')
+    parser.add_argument('--until-goal', action='store_true',
+                        help='end at the goal (trajectory over, robot at rest at its end '
+                             'within controller_node.goal_*); --duration is the cap (default: '
+                             f"the path's duration + {UNTIL_GOAL_EXTRA_S:g} s)")
     parser.add_argument('--no-bag', action='store_true', help='ROS mode: do not record a bag')
     parser.add_argument('--executor', choices=('single', 'events'), default='single',
                         help='ROS mode: SingleThreadedExecutor (default) or the experimental '

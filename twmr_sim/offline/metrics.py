@@ -6,11 +6,12 @@ the ROS run and ``twmr report``.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
 from twmr_control.core.array_math import NUMPY
+from twmr_control.core.goal import at_goal, GoalTolerance
 from twmr_control.core.tracking import tracking_error
 
 STEADY_AFTER_S = 10.0
@@ -42,6 +43,43 @@ def settling_time(t: np.ndarray, e1: np.ndarray, e2: np.ndarray, e3: np.ndarray,
     return float(t[0] if outside.size == 0 else t[outside[-1] + 1])
 
 
+def final_rest_start(x_r: np.ndarray, y_r: np.ndarray, phi_r: np.ndarray, v_r: np.ndarray,
+                     omega_r: np.ndarray) -> int:
+    """The first row of the reference's final rest: the row after the last that moves.
+
+    A row moves when (v_r, ω_r) ≠ 0 or the pose of R differs from the row before's.
+    """
+    moving = (v_r != 0.0) | (omega_r != 0.0)
+    moving[1:] |= (x_r[1:] != x_r[:-1]) | (y_r[1:] != y_r[:-1]) | (phi_r[1:] != phi_r[:-1])
+    rows = np.flatnonzero(moving)
+    return int(rows[-1]) + 1 if rows.size else 0
+
+
+def time_to_goal(t: Any, x: Any, y: Any, phi: Any, v: Any, omega: Any, x_r: Any, y_r: Any,
+                 phi_r: Any, v_r: Any, omega_r: Any,
+                 tolerance: GoalTolerance = GoalTolerance()) -> Optional[float]:
+    """When the robot reached the goal (``twmr_control.core.goal``), from a time series.
+
+    The trajectory has ended from the start of the reference's final rest
+    (``final_rest_start``); the goal time is the first row from there at the goal. The same
+    rule gives ``time_to_goal_s`` offline, through ROS and in ``twmr report``, and ends
+    ``twmr run --until-goal``. Arguments as ``compute_metrics``' (SI units, odom frame).
+
+    Returns:
+        The time [s]; None when not reached (or the reference never came to rest).
+    """
+    t, x, y, phi, v, omega, x_r, y_r, phi_r, v_r, omega_r = (
+        np.asarray(a, dtype=float) for a in (t, x, y, phi, v, omega, x_r, y_r, phi_r, v_r,
+                                             omega_r))
+    start = final_rest_start(x_r, y_r, phi_r, v_r, omega_r)
+    if start >= t.size:
+        return None
+    inside = np.asarray(at_goal(x[start:], y[start:], phi[start:], v[start:], omega[start:],
+                                x_r[start:], y_r[start:], phi_r[start:], v_r[start:],
+                                omega_r[start:], tolerance))
+    return float(t[start + int(np.argmax(inside))]) if inside.any() else None
+
+
 def _pair(values: np.ndarray) -> list:
     """The two wheels' values as ``[right, left]`` floats."""
     return [float(values[0]), float(values[1])]
@@ -53,7 +91,9 @@ def _or_none(value: float) -> Optional[float]:
 
 
 def compute_metrics(t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any, phi_r: Any,
-                    tau_r: Any, tau_l: Any, wall_s: float = float('nan')) -> Dict[str, Any]:
+                    tau_r: Any, tau_l: Any, wall_s: float = float('nan'), *,
+                    omega: Any = None, v_r: Any = None, omega_r: Any = None,
+                    goal: GoalTolerance = GoalTolerance()) -> Dict[str, Any]:
     """The metrics of a run (``metrics.json``), from controller-rate samples.
 
     Args:
@@ -68,12 +108,19 @@ def compute_metrics(t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any
         tau_r: Commanded right wheel torque [N·m].
         tau_l: Commanded left wheel torque [N·m].
         wall_s: Wall-clock time the simulation took [s]; NaN if not a simulation.
+        omega: Angular velocity of M [rad/s]; with ``v_r``, ``omega_r`` for the time to goal.
+        v_r: v_r of R [m/s].
+        omega_r: ω_r of R [rad/s].
+        goal: The goal tolerances (``time_to_goal``).
 
     Returns:
         Settling times [s] per band, error and velocity statistics over t > 10 s [mm, deg,
         mm/s], torque peak, RMS and total variation per second ``[right, left]`` [N·m,
-        N·m/s], duration, wall time [s] and real-time factor; None where undefined.
+        N·m/s], the time to goal [s] (``time_to_goal``), duration, wall time [s] and
+        real-time factor; None where undefined.
     """
+    goal_s = None if v_r is None or omega is None or omega_r is None else time_to_goal(
+        t, x, y, phi, v, omega, x_r, y_r, phi_r, v_r, omega_r, goal)
     t, x, y, phi, v, x_r, y_r, phi_r, tau_r, tau_l = (
         np.asarray(a, dtype=float) for a in (t, x, y, phi, v, x_r, y_r, phi_r, tau_r, tau_l))
     e1, e2, e3 = tracking_error(x, y, phi, x_r, y_r, phi_r, NUMPY)
@@ -102,7 +149,35 @@ def compute_metrics(t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any
         'torque_peak_nm': _pair(np.max(np.abs(torques), axis=1)),
         'torque_rms_nm': _pair(np.sqrt(np.mean(torques ** 2, axis=1))),
         'torque_tv_nm_s': [_or_none(tv[0]), _or_none(tv[1])],
+        'time_to_goal_s': goal_s,
         'duration_s': duration,
         'wall_s': _or_none(wall_s),
         'real_time_factor': _or_none(duration / wall_s) if wall_s and wall_s > 0 else None,
     }
+
+
+class GoalWatch:
+    """``time_to_goal``'s rule row by row: True at the first row at the goal (``--until-goal``).
+
+    Live, a rest of R is final once the trajectory is over: from ``end_s`` on.
+
+    Args:
+        end_s: The trajectory's duration [s] (a start from rest is a rest too).
+        tolerance: The goal tolerances.
+    """
+
+    def __init__(self, end_s: float, tolerance: GoalTolerance = GoalTolerance()) -> None:
+        self.end_s = end_s
+        self.tolerance = tolerance
+        self._pose: Optional[Tuple[float, float, float]] = None
+
+    def reached(self, row: Sequence[float]) -> bool:
+        """Whether a row (``TIMESERIES_COLUMNS``) is at the goal, R at rest since it moved."""
+        t, x, y, phi, v, omega, x_r, y_r, phi_r, v_r, omega_r = row[:11]
+        pose = (x_r, y_r, phi_r)
+        moved = self._pose is not None and pose != self._pose
+        self._pose = pose
+        if moved or v_r != 0.0 or omega_r != 0.0 or t < self.end_s:
+            return False
+        return bool(at_goal(x, y, phi, v, omega, x_r, y_r, phi_r, v_r, omega_r,
+                            self.tolerance))

@@ -16,7 +16,8 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 
 from twmr_control.core.controller import control_step, ControllerState, Measurement
-from twmr_sim.offline.metrics import compute_metrics
+from twmr_control.core.goal import GoalTolerance
+from twmr_sim.offline.metrics import compute_metrics, GoalWatch
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
 from twmr_sim.plant.odometry import OdometryChannel
@@ -52,11 +53,13 @@ class RunResult:
         wall_s: Wall-clock time of the simulation [s].
         faults: Counts of what happened (``fault_counts``) in a run with odometry faults;
             None in a nominal run.
+        goal: The goal check's tolerances (``metrics.time_to_goal``).
     """
 
     timeseries: np.ndarray
     wall_s: float
     faults: Optional[Dict[str, Any]] = None
+    goal: GoalTolerance = GoalTolerance()
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""
@@ -67,23 +70,28 @@ class RunResult:
         c = self.column
         metrics = compute_metrics(c('t'), c('x'), c('y'), c('phi'), c('v'), c('x_r'),
                                   c('y_r'), c('phi_r'), c('tau_r'), c('tau_l'),
-                                  wall_s=self.wall_s)
+                                  wall_s=self.wall_s, omega=c('omega'), v_r=c('v_r'),
+                                  omega_r=c('omega_r'), goal=self.goal)
         if self.faults is not None:
             metrics['faults'] = dict(self.faults)
         return metrics
 
 
-def run_offline(scenario: Scenario) -> RunResult:
+def run_offline(scenario: Scenario, until_goal: bool = False) -> RunResult:
     """Simulate ``scenario`` without ROS.
 
     Args:
         scenario: The set-up: plant, trajectory, controller and odometry faults.
+        until_goal: End at the first row at the goal (``metrics.GoalWatch``); the
+            scenario's duration is the cap.
 
     Returns:
         The time series at the control rate and the wall time.
     """
+    watch = GoalWatch(scenario.trajectory.duration, scenario.controller.goal) \
+        if until_goal else None
     if scenario.odometry.active:
-        return _run_with_faulty_odometry(scenario)
+        return _run_with_faulty_odometry(scenario, watch)
     plant = Plant(scenario.plant)
     state = ControllerState()
     config = scenario.controller
@@ -100,13 +108,16 @@ def run_offline(scenario: Scenario) -> RunResult:
                               None if accel is None else accel(t))
         rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
                                    (output.tau_r, output.tau_l)))
+        if watch is not None and watch.reached(rows[-1]):
+            break
         if k < steps:
             plant.advance(output.tau_r, output.tau_l, period)
     wall = time.perf_counter() - started
-    return RunResult(np.array(rows, dtype=float), wall)
+    return RunResult(np.array(rows, dtype=float), wall, goal=config.goal)
 
 
-def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
+def _run_with_faulty_odometry(scenario: Scenario,
+                              watch: Optional[GoalWatch] = None) -> RunResult:
     """``run_offline`` when the controller sees what an ``OdometryChannel`` publishes.
 
     At each control instant t_k the channel publishes a measurement stamped t_m ≤ t_k, or
@@ -148,8 +159,10 @@ def _run_with_faulty_odometry(scenario: Scenario) -> RunResult:
         tau_r, tau_l = watchdog.torque()
         reference = sample(t)
         rows.append(timeseries_row(t, true_state, reference, (s1, s2), (tau_r, tau_l)))
+        if watch is not None and watch.reached(rows[-1]):
+            break
         if k < steps:
             watchdog.advance(period)
     wall = time.perf_counter() - started
     return RunResult(np.array(rows, dtype=float), wall,
-                     fault_counts(channel, watchdog, controller_steps))
+                     fault_counts(channel, watchdog, controller_steps), config.goal)

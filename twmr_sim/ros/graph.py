@@ -28,9 +28,10 @@ from rclpy.parameter import Parameter
 from twmr_control.core.controller import ControlOutput
 from twmr_control.core.errors import TwmrError
 from twmr_control.core.parameters import node_parameters
-from twmr_control.core.trajectory import AnyTrajectory, ReferencePoint
+from twmr_control.core.trajectory import ReferencePoint
 from twmr_control.ros.controller_node import ControllerNode
 from twmr_control.ros.path_node import PathNode
+from twmr_sim.offline.metrics import GoalWatch
 from twmr_sim.offline.outputs import staged_output, write_run_files
 from twmr_sim.offline.runner import fault_counts, RunResult
 from twmr_sim.offline.scenario import Scenario
@@ -57,12 +58,13 @@ class RunMonitor:
     controller computed.
 
     Args:
-        trajectory: The path node's trajectory (the reference at t_k).
+        path: The path node, whose reference in force at t_k goes in the row (its trajectory
+            changes with a plan).
     """
 
-    def __init__(self, trajectory: AnyTrajectory) -> None:
+    def __init__(self, path: PathNode) -> None:
         self.rows: List[Tuple[float, ...]] = []
-        self._sample = trajectory.sample
+        self._reference = path.current_reference
         self._surfaces = (math.nan, math.nan)
         self.first_output_at: Optional[float] = None  # perf_counter at t = 0 [s]
         self.first_output_cpu: Optional[float] = None
@@ -77,7 +79,8 @@ class RunMonitor:
         if self.first_output_at is None:
             self.first_output_at, self.first_output_cpu = time.perf_counter(), time.process_time()
         t = t_ns * 1e-9
-        self.rows.append(timeseries_row(t, state, self._sample(t), self._surfaces, torque))
+        self.rows.append(timeseries_row(t, state, self._reference(t_ns), self._surfaces,
+                                        torque))
 
     @property
     def t(self) -> float:
@@ -116,7 +119,7 @@ class InProcessGraph:
             self.executor: Any = EventsExecutor(context=context)
         else:
             self.executor = SingleThreadedExecutor(context=context)
-        self.monitor = RunMonitor(scenario.trajectory)
+        self.monitor = RunMonitor(self.path)
         self.plant.step_listeners.append(self.monitor.on_step)
         self.controller.output_listeners.append(self.monitor.on_output)
 
@@ -165,18 +168,21 @@ class InProcessGraph:
         """Messages each contract topic carried, counted at the publishers."""
         states = self.plant.published
         return {'/clock': states, 'odom': self.plant.published_odom, 'ground_truth': states,
-                'joint_states': states, 'reference': self.path.published, 'path': 1,
+                'joint_states': states, 'reference': self.path.published,
+                'path': self.path.published_paths, 'reference_accel': self.path.published_accel,
+                'path_node/goal': self.path.published_goals,
                 'wheel_torques': self.controller.published_torques,
                 'controller_node/state': self.controller.published_states,
-                'controller_node/active': self.controller.published_active}
+                'controller_node/active': self.controller.published_active,
+                'controller_node/goal_reached': self.controller.published_goal_reached}
 
     def drain(self, recorder: Any) -> None:
         """Spin until the recorder holds every message the nodes published, then close it."""
         self._wait_until_recorded(recorder, 'after the run')
         recorder.close()
 
-    def run(self) -> float:
-        """Spin until the controller has answered the last stamp.
+    def run(self, until_goal: bool = False) -> float:
+        """Spin until the controller has answered the last stamp (or the goal, if asked).
 
         Also sets ``cpu_s``, the process CPU time (all threads, DDS included) over the same
         span [s], and ``startup_s``, the time before t = 0 [s].
@@ -198,10 +204,16 @@ class InProcessGraph:
         if self.kind == 'events':  # it can miss a wake-up for a message already queued
             spin_once = functools.partial(spin_once, timeout_sec=1.0)
         plant = self.plant
+        watch = GoalWatch(self.scenario.trajectory.duration, self.scenario.controller.goal) \
+            if until_goal else None
+        watched = 0
         while not plant.done:
             # No timeout: rclpy builds a timer per timed wait. The plant's 1 s steady timer
             # wakes the executor often enough for the stall check.
             spin_once()
+            if watch is not None and self._watch_rows(watch, watched):
+                break
+            watched = len(monitor.rows)
             now = time.perf_counter()
             if monitor.t != last_t:
                 last_t, last_progress = monitor.t, now
@@ -213,13 +225,23 @@ class InProcessGraph:
         self.cpu_s = end_cpu - (monitor.first_output_cpu or end_cpu)
         return end - (monitor.first_output_at or end)
 
+    def _watch_rows(self, watch: GoalWatch, start: int) -> bool:
+        """Whether a row from ``start`` on is at the goal; the rows after it are dropped."""
+        rows = self.monitor.rows
+        for index in range(start, len(rows)):
+            if watch.reached(rows[index]):
+                del rows[index + 1:]  # the plant may have stepped on: the offline run stops
+                return True
+        return False
+
     def result(self, wall_s: float) -> RunResult:
         """The run's rows with ``wall_s`` [s], and the fault counts under odometry faults."""
         faults = None
         if self.scenario.odometry.active:
             faults = fault_counts(self.plant.channel, self.plant.watchdog,
                                   self.controller.published_states)
-        return RunResult(np.array(self.monitor.rows, dtype=float), wall_s, faults)
+        return RunResult(np.array(self.monitor.rows, dtype=float), wall_s, faults,
+                         self.scenario.controller.goal)
 
     def close(self) -> None:
         """Shut the executor down and destroy the nodes."""
@@ -229,7 +251,7 @@ class InProcessGraph:
 
 
 def run_graph(scenario: Scenario, executor: str = 'single',
-              bag: Optional[Path] = None) -> RunResult:
+              bag: Optional[Path] = None, until_goal: bool = False) -> RunResult:
     """Run ``scenario`` through the ROS graph in a private rclpy context.
 
     Args:
@@ -239,6 +261,7 @@ def run_graph(scenario: Scenario, executor: str = 'single',
             matched to every publisher before the plant starts, the run ends once it holds
             every message published, and the bag is closed (complete and indexed) even when
             the run fails. None: no recording.
+        until_goal: End at the goal (``GoalWatch``, as the offline runner).
 
     Returns:
         The time series and the wall time of the loop.
@@ -253,18 +276,18 @@ def run_graph(scenario: Scenario, executor: str = 'single',
         graph = InProcessGraph(scenario, context, executor)
         stack.callback(graph.close)
         if bag is None:
-            return graph.result(graph.run())
+            return graph.result(graph.run(until_goal))
         from twmr_sim.bag.recorder_node import RecorderNode
         recorder = RecorderNode(output=bag, context=context, qos_event_warnings=False,
                                 parameter_overrides=[Parameter('use_sim_time', value=True)])
         graph.add_recorder(recorder)
-        wall = graph.run()
+        wall = graph.run(until_goal)
         graph.drain(recorder)
         return graph.result(wall)
 
 
 def run_ros(scenario: Scenario, out: Path, record: bool = True,
-            executor: str = 'single') -> Dict[str, Any]:
+            executor: str = 'single', until_goal: bool = False) -> Dict[str, Any]:
     """``twmr run`` through ROS: run, then write the run folder (``write_run_files``, bag/).
 
     Args:
@@ -272,6 +295,7 @@ def run_ros(scenario: Scenario, out: Path, record: bool = True,
         out: The run folder, written through a staging folder.
         record: Record the run into ``out/bag``.
         executor: ``single`` or ``events``.
+        until_goal: End at the goal (``GoalWatch``).
 
     Returns:
         The metrics written.
@@ -282,7 +306,7 @@ def run_ros(scenario: Scenario, out: Path, record: bool = True,
     with staged_output(out) as staging:
         bag = staging / 'bag' if record else None
         try:
-            result = run_graph(scenario, executor, bag)
+            result = run_graph(scenario, executor, bag, until_goal)
         except TwmrError as exc:
             if bag is None or not bag.exists():
                 raise
