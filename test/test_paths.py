@@ -344,3 +344,27 @@ def test_desired_velocity_rate_with_accelerations_against_finite_differences():
         assert without[5:] != pytest.approx((dv_d, domega_d), abs=1e-6)   # they matter
     zero = kinematic_law(gains, robot(1.0), trajectory.sample(1.0), ReferenceAccel(0.0, 0.0))
     assert zero == kinematic_law(gains, robot(1.0), trajectory.sample(1.0), None)
+
+
+# --- the accelerations paired with the reference ---------------------------------------------
+
+def test_pairing_takes_the_accelerations_of_the_reference_used():
+    from twmr_control.core.pairing import Odometry, OdometryPairing
+    reference = ReferencePoint(0.0, 0.0, 0.0, 0.1, 0.0)
+    pairing = OdometryPairing(True, 10 ** 10, 0.2)
+    pairing.add_reference(1000, reference, 0.0)
+    assert pairing.add_odometry(Odometry(1000, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0).accel is None
+    pairing.add_accel(2000, ReferenceAccel(0.5, 0.1), 0.0)      # the stream starts
+    pairing.add_reference(2000, reference, 0.0)
+    pair = pairing.add_odometry(Odometry(2000, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
+    assert pair.accel == (0.5, 0.1)
+    pairing.add_reference(3000, reference, 0.0)                 # its accelerations are late:
+    assert pairing.add_odometry(Odometry(3000, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0) is None  # waits
+    assert pairing.add_accel(3000, ReferenceAccel(0.2, 0.0), 0.0).accel == (0.2, 0.0)
+    assert pairing.add_accel(4000, ReferenceAccel(math.nan, 0.0), 0.0) is None  # dropped
+    carried = OdometryPairing(False, 10 ** 10, 0.2)
+    carried.add_reference(1000, reference, 0.0)
+    carried.add_accel(1000, ReferenceAccel(0.3, 0.0), 0.0)
+    pair = carried.add_odometry(Odometry(5000, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0)
+    assert pair.accel == (0.3, 0.0)                             # held along the carry
+    assert pair.reference.x == pytest.approx(0.1 * 4000e-9)

@@ -41,6 +41,7 @@ from twmr_sim.ros.plant_node import PlantNode
 
 STALL_TIMEOUT_S = 30.0
 ODOM_TIMEOUT_OFF_S = 3600.0  # the controller's odometry timeout in lockstep (its maximum)
+REFERENCE_TIMEOUT_OFF_S = 60.0  # its exact-sync wait for a reference (its maximum)
 
 
 def _overrides(scenario: Scenario, node: str, extra: Dict[str, Any]) -> List[Parameter]:
@@ -108,9 +109,11 @@ class InProcessGraph:
             scenario, 'plant_node', {**sim, 'lockstep': True, 'duration_s': duration}), **common)
         self.path = PathNode(parameter_overrides=_overrides(scenario, 'path_node', sim), **common)
         # Lockstep time moves only when the controller answers, so no odometry can be late;
-        # a stall of the machine must not end in an odometry timeout and change the run.
+        # a stall of the machine (or a path node busy with a new plan) must not end in an
+        # odometry or reference timeout and change the run.
         self.controller = ControllerNode(parameter_overrides=_overrides(
-            scenario, 'controller_node', {**sim, 'odom_timeout_s': ODOM_TIMEOUT_OFF_S}),
+            scenario, 'controller_node', {**sim, 'odom_timeout_s': ODOM_TIMEOUT_OFF_S,
+                                          'reference_timeout_s': REFERENCE_TIMEOUT_OFF_S}),
             **common)
         self.nodes: List[Node] = [self.plant, self.path, self.controller]
         self.kind = executor

@@ -6,7 +6,8 @@ A path knows nothing of time (``profile`` does). Every path here is placed in th
 frame and answers ``at(s)`` for an array of arc lengths, clamped to [0, length]:
 
 - ``ParametricPath``: a curve p(u) with analytic derivatives, reparametrised by arc length
-  (Gauss-Legendre quadrature of |p'(u)| per knot interval, Newton's method for u(s)), so its
+  (Gauss-Legendre quadrature of |p'(u)| on a table 8× finer than the knots, Newton's
+  method for u(s) from it), so its
   heading is the tangent's, φ = atan2(y', x'), unwrapped, and
   κ = (x'y'' − y'x'')/|p'|³, κ' = (dκ/du)/|p'|.
 - the shapes of the tracking literature on it: ``circle``, ``figure_eight`` (the lemniscate
@@ -29,7 +30,8 @@ from twmr_control.core.validation import positive
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
 GL_NODES = 0.5 * (_GL_X + 1.0)
 GL_WEIGHTS = 0.5 * _GL_W
-NEWTON_STEPS = 6
+NEWTON_STEPS = 3   # from a table 8× finer than the knots: quadratic convergence to rounding
+TABLE_REFINE = 8
 
 
 class PathPoint(NamedTuple):
@@ -72,21 +74,24 @@ class ParametricPath:
     knots: Tuple[float, ...] = field(repr=False)
     origin: Pose2D = Pose2D(0.0, 0.0, 0.0)
     _u: np.ndarray = field(init=False, compare=False, repr=False)
-    _s: np.ndarray = field(init=False, compare=False, repr=False)
     _phi: np.ndarray = field(init=False, compare=False, repr=False)
+    _table_u: np.ndarray = field(init=False, compare=False, repr=False)
+    _table_s: np.ndarray = field(init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         u = np.asarray(self.knots, dtype=float)
-        widths = np.diff(u)
-        nodes = u[:-1, None] + widths[:, None] * GL_NODES
+        steps = np.linspace(0.0, 1.0, TABLE_REFINE + 1)[:-1]
+        table = np.concatenate([(u[:-1, None] + np.diff(u)[:, None] * steps).ravel(), u[-1:]])
+        widths = np.diff(table)
+        nodes = table[:-1, None] + widths[:, None] * GL_NODES
         speed = self._speed(nodes.ravel()).reshape(nodes.shape)
-        pieces = widths * (speed @ GL_WEIGHTS)
-        s = np.concatenate([[0.0], np.cumsum(pieces)])
+        s = np.concatenate([[0.0], np.cumsum(widths * (speed @ GL_WEIGHTS))])
         d = self.curve(u)
         phi = np.unwrap(np.arctan2(d[3], d[2])) + self.origin.phi
         object.__setattr__(self, '_u', u)
-        object.__setattr__(self, '_s', s)
         object.__setattr__(self, '_phi', phi)
+        object.__setattr__(self, '_table_u', table)
+        object.__setattr__(self, '_table_s', s)
 
     def _speed(self, u: np.ndarray) -> np.ndarray:
         d = self.curve(u)
@@ -95,7 +100,7 @@ class ParametricPath:
     @property
     def length(self) -> float:
         """Total arc length [m]."""
-        return float(self._s[-1])
+        return float(self._table_s[-1])
 
     @property
     def peak_speed(self) -> float:
@@ -109,11 +114,15 @@ class ParametricPath:
         return float(self._u[-1])
 
     def _travelled(self, u: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """Arc length [m] at parameters u in knot intervals k."""
-        u0 = self._u[k]
+        """Arc length [m] at parameters u in table intervals k."""
+        u0 = self._table_u[k]
         width = u - u0
         nodes = u0[..., None] + width[..., None] * GL_NODES
-        return np.asarray(self._s[k] + width * (self._speed(nodes) @ GL_WEIGHTS))
+        return np.asarray(self._table_s[k] + width * (self._speed(nodes) @ GL_WEIGHTS))
+
+    def _table_interval(self, u: np.ndarray) -> np.ndarray:
+        return np.asarray(np.clip(np.searchsorted(self._table_u, u, side='right') - 1, 0,
+                                  self._table_u.size - 2))
 
     def _interval(self, u: np.ndarray) -> np.ndarray:
         return np.asarray(np.clip(np.searchsorted(self._u, u, side='right') - 1, 0,
@@ -122,13 +131,14 @@ class ParametricPath:
     def arc_length_of(self, u: Any) -> np.ndarray:
         """The arc length s [m] at curve parameters u."""
         u = np.clip(np.asarray(u, dtype=float), self._u[0], self._u[-1])
-        return self._travelled(u, self._interval(u))
+        return self._travelled(u, self._table_interval(u))
 
     def parameter(self, s: Any) -> np.ndarray:
         """The curve parameter u at arc lengths s [m] (Newton's method, to rounding)."""
         s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
-        k = np.clip(np.searchsorted(self._s, s, side='right') - 1, 0, self._u.size - 2)
-        u0, u1, s0, s1 = self._u[k], self._u[k + 1], self._s[k], self._s[k + 1]
+        table_u, table_s = self._table_u, self._table_s
+        k = np.clip(np.searchsorted(table_s, s, side='right') - 1, 0, table_u.size - 2)
+        u0, u1, s0, s1 = table_u[k], table_u[k + 1], table_s[k], table_s[k + 1]
         u = u0 + (u1 - u0) * (s - s0) / np.where(s1 > s0, s1 - s0, 1.0)
         for _ in range(NEWTON_STEPS):
             u = np.clip(u - (self._travelled(u, k) - s) / self._speed(u), u0, u1)

@@ -34,7 +34,7 @@ import numpy as np
 from twmr_control.core.errors import ParameterError, PathError
 
 Curvature = Callable[[np.ndarray], np.ndarray]  # κ [1/m] at arc lengths s [m]
-GRID_CELLS = 20000
+GRID_CELLS = 8000
 MIN_CELL_M, MAX_CELL_M = 1e-4, 5e-3
 
 
