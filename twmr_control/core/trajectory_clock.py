@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Optional
 
-from twmr_control.core.trajectory import ReferencePoint
+from twmr_control.core.trajectory.points import ReferencePoint
 
 
 class TrajectoryClock:
@@ -54,6 +54,16 @@ class TrajectoryClock:
         self._origin_ns += held_ns
         self.held_at_ns = None
         return held_ns
+
+    def restart(self, now_ns: int) -> None:
+        """τ = 0 at ``now_ns`` (a new trajectory), still held if it was (then 0 at resume)."""
+        self._start_ns = self._origin_ns = now_ns
+        if self.held_at_ns is not None:
+            self.held_at_ns = now_ns
+
+    def node_time_ns(self, tau_ns: int) -> int:
+        """The node time [ns] at which τ = ``tau_ns`` (if not held from now until then)."""
+        return tau_ns + self._origin_ns
 
     def time_ns(self, now_ns: int) -> int:
         """τ [ns] at node time ``now_ns``."""

@@ -16,7 +16,8 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from twmr_control.core.controller import control_step, ControllerState, Measurement
-from twmr_sim.offline.metrics import compute_metrics
+from twmr_control.core.goal import GoalTolerance
+from twmr_sim.offline.metrics import compute_metrics, GoalWatch
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
 from twmr_sim.plant.factory import make_plant
@@ -58,12 +59,14 @@ class RunResult:
             None in a nominal run.
         odometry_drift: How far the plant's odometry drifted from the truth
             (``Plant.odometry_drift``: the MuJoCo plant's dead reckoning); None: no drift.
+        goal: The goal check's tolerances (``metrics.time_to_goal``).
     """
 
     timeseries: np.ndarray
     wall_s: float
     faults: Optional[Dict[str, Any]] = None
     odometry_drift: Optional[Dict[str, float]] = None
+    goal: GoalTolerance = GoalTolerance()
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""
@@ -74,7 +77,8 @@ class RunResult:
         c = self.column
         metrics = compute_metrics(c('t'), c('x'), c('y'), c('phi'), c('v'), c('x_r'),
                                   c('y_r'), c('phi_r'), c('tau_r'), c('tau_l'),
-                                  wall_s=self.wall_s)
+                                  wall_s=self.wall_s, omega=c('omega'), v_r=c('v_r'),
+                                  omega_r=c('omega_r'), goal=self.goal)
         if self.faults is not None:
             metrics['faults'] = dict(self.faults)
         if self.odometry_drift is not None:
@@ -82,23 +86,29 @@ class RunResult:
         return metrics
 
 
-def run_offline(scenario: Scenario, progress: Optional[RunProgress] = None) -> RunResult:
+def run_offline(scenario: Scenario, progress: Optional[RunProgress] = None,
+                until_goal: bool = False) -> RunResult:
     """Simulate ``scenario`` without ROS.
 
     Args:
         scenario: The set-up: plant, trajectory, controller and odometry faults.
         progress: Called every ``PROGRESS_STEPS`` control steps and at the end with the
             simulated time reached [s]; None: not called. It changes nothing in the result.
+        until_goal: End at the first row at the goal (``metrics.GoalWatch``); the
+            scenario's duration is the cap.
 
     Returns:
         The time series at the control rate and the wall time.
     """
+    watch = GoalWatch(scenario.trajectory.duration, scenario.controller.goal) \
+        if until_goal else None
     if scenario.odometry.active:
-        return _run_with_faulty_odometry(scenario, progress)
+        return _run_with_faulty_odometry(scenario, progress, watch)
     plant = make_plant(scenario.plant)
     state = ControllerState()
     config = scenario.controller
     sample = scenario.trajectory.sample
+    accel = scenario.trajectory.accel if scenario.trajectory.has_accel else None
     period = scenario.control_period_ns
     steps = scenario.steps
     rows: List[Tuple[float, ...]] = []
@@ -106,19 +116,23 @@ def run_offline(scenario: Scenario, progress: Optional[RunProgress] = None) -> R
     for k in range(steps + 1):
         t = plant.t
         reference = sample(t)
-        output = control_step(state, config, t, Measurement(*plant.odometry[:5]), reference)
+        output = control_step(state, config, t, Measurement(*plant.odometry[:5]), reference,
+                              None if accel is None else accel(t))
         rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
                                    (output.tau_r, output.tau_l)))
+        if watch is not None and watch.reached(rows[-1]):
+            break
         if k < steps:
             plant.advance(output.tau_r, output.tau_l, period)
         if progress is not None and (k % PROGRESS_STEPS == 0 or k == steps):
             progress(t)
     wall = time.perf_counter() - started
-    return RunResult(np.array(rows, dtype=float), wall, odometry_drift=plant.odometry_drift())
+    return RunResult(np.array(rows, dtype=float), wall, odometry_drift=plant.odometry_drift(),
+                     goal=config.goal)
 
 
-def _run_with_faulty_odometry(scenario: Scenario,
-                              progress: Optional[RunProgress] = None) -> RunResult:
+def _run_with_faulty_odometry(scenario: Scenario, progress: Optional[RunProgress] = None,
+                              watch: Optional[GoalWatch] = None) -> RunResult:
     """``run_offline`` when the controller sees what an ``OdometryChannel`` publishes.
 
     At each control instant t_k the channel publishes a measurement stamped t_m ≤ t_k, or
@@ -138,6 +152,7 @@ def _run_with_faulty_odometry(scenario: Scenario,
     state = ControllerState()
     config = scenario.controller
     sample = scenario.trajectory.sample
+    accel = scenario.trajectory.accel if scenario.trajectory.has_accel else None
     period = scenario.control_period_ns
     steps = scenario.steps
     rows: List[Tuple[float, ...]] = []
@@ -152,17 +167,20 @@ def _run_with_faulty_odometry(scenario: Scenario,
         if measurement is not None:
             stamp = measurement[0] * 1e-9
             output = control_step(state, config, stamp, Measurement(*measurement[1][:5]),
-                                  sample(stamp))
+                                  sample(stamp), None if accel is None else accel(stamp))
             watchdog.command(output.tau_r, output.tau_l)
             s1, s2 = output.s1, output.s2
             controller_steps += 1
         tau_r, tau_l = watchdog.torque()
         reference = sample(t)
         rows.append(timeseries_row(t, true_state, reference, (s1, s2), (tau_r, tau_l)))
+        if watch is not None and watch.reached(rows[-1]):
+            break
         if k < steps:
             watchdog.advance(period)
         if progress is not None and (k % PROGRESS_STEPS == 0 or k == steps):
             progress(t)
     wall = time.perf_counter() - started
     return RunResult(np.array(rows, dtype=float), wall,
-                     fault_counts(channel, watchdog, controller_steps), plant.odometry_drift())
+                     fault_counts(channel, watchdog, controller_steps),
+                     odometry_drift=plant.odometry_drift(), goal=config.goal)
