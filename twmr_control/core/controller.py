@@ -42,6 +42,7 @@ from typing import Any, Mapping, NamedTuple, Optional, Protocol, Tuple
 
 from twmr_control.core.array_math import SCALAR
 from twmr_control.core.dynamics import TorqueMap
+from twmr_control.core.errors import ParameterError
 from twmr_control.core.goal import GOAL_PARAMS, GoalTolerance
 from twmr_control.core.parameters import subtree
 from twmr_control.core.robot import ROBOT_PARAMS, RobotParameters
@@ -54,6 +55,7 @@ SWITCHING = ('sign', 'sat', 'tanh')
 
 
 REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
+OUTPUTS = ('torque', 'twist')
 ODOM_QOS = ('auto', 'reliable', 'best_effort')
 
 
@@ -67,6 +69,23 @@ class Gains:
     Q: Tuple[float, float]
     P: Tuple[float, float]
     K_v: Tuple[float, float]
+
+
+@dataclass(frozen=True)
+class VelocityLimits:
+    """Bounds of the velocity command of ``output: twist`` (0 = none).
+
+    Attributes:
+        max_speed: |v| bound [m/s].
+        max_yaw_rate: |ω| bound [rad/s].
+        max_accel: |v̇| bound between commands [m/s²].
+        max_yaw_accel: |ω̇| bound between commands [rad/s²].
+    """
+
+    max_speed: float = 0.0
+    max_yaw_rate: float = 0.0
+    max_accel: float = 0.0
+    max_yaw_accel: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -88,6 +107,9 @@ class ControllerConfig:
         torque_map: G = M̂T and H = V̂₀T; derived from ``model`` unless given.
         accel_feedforward: Use the reference's (v̇_R, ω̇_R) in ż_d when given (Eq. 18').
         goal: The goal check's tolerances (``goal``).
+        output: ``torque`` (KC + ISMC, ``wheel_torques``) or ``twist`` (the kinematic
+            controller alone, ``cmd_vel``; ``velocity_command``).
+        velocity_limits: Bounds of the ``twist`` command.
     """
 
     gains: Gains
@@ -100,6 +122,8 @@ class ControllerConfig:
     torque_map: Optional[TorqueMap] = field(default=None, repr=False, compare=False)
     accel_feedforward: bool = True
     goal: GoalTolerance = GoalTolerance()
+    output: str = 'torque'
+    velocity_limits: VelocityLimits = VelocityLimits()
 
     def __post_init__(self) -> None:
         if self.torque_map is None:  # a batch passes the stacked maps of its variants
@@ -140,6 +164,16 @@ CONTROLLER_SCHEMA = Schema('controller_node', (
     Param('accel_feedforward', 'bool', True, 'use the reference\'s accelerations '
           '(reference_accel) in dz_d/dt when they come'),
     *GOAL_PARAMS,
+    Param('output', 'string', 'torque', 'what the controller sends: torque (KC + ISMC, '
+          'wheel_torques) or twist (the kinematic controller alone, Eq. 18, on cmd_vel, for '
+          'velocity-interface robots)', choices=OUTPUTS, read_only=True),
+    Param('max_speed', 'double', 1.0, 'twist output: |v| bound [m/s], 0 = none', 0.0, 1.0e3),
+    Param('max_yaw_rate', 'double', 2.0, 'twist output: |omega| bound [rad/s], 0 = none', 0.0,
+          1.0e3),
+    Param('max_accel', 'double', 2.0, 'twist output: |dv/dt| bound between commands '
+          '[m/s^2], 0 = none', 0.0, 1.0e4),
+    Param('max_yaw_accel', 'double', 4.0, 'twist output: |domega/dt| bound between commands '
+          '[rad/s^2], 0 = none', 0.0, 1.0e4),
     Param('odom_timeout_s', 'double', 0.5,
           'no odometry this long (steady clock): zero torque, integral frozen [s]', 0.001,
           3600.0),
@@ -168,9 +202,13 @@ def controller_config_from_parameters(flat: Mapping[str, Any],
         The configuration; the model is ``robot.*`` with the ``model_scale.*`` factors.
 
     Raises:
-        ParameterError: An unknown, missing or bad parameter, named ``PREFIX.NAME``.
+        ParameterError: An unknown, missing or bad parameter, named ``PREFIX.NAME``, or a
+            ``twist`` output without a speed or yaw-rate bound (``check_velocity_limits``).
     """
     values = CONTROLLER_SCHEMA.check(flat, prefix)
+    limits = VelocityLimits(values['max_speed'], values['max_yaw_rate'], values['max_accel'],
+                            values['max_yaw_accel'])
+    check_velocity_limits(values['output'], limits, prefix)
     model = RobotParameters(**subtree(values, 'robot')).scaled(**subtree(values, 'model_scale'))
     gains = subtree(values, 'gains')
     return ControllerConfig(
@@ -180,7 +218,25 @@ def controller_config_from_parameters(flat: Mapping[str, Any],
         boundary_layer=values['boundary_layer'], torque_limit_nm=values['torque_limit_nm'],
         rate_hz=values['control_rate_hz'], accel_feedforward=values['accel_feedforward'],
         goal=GoalTolerance(values['goal_xy_tolerance'], values['goal_yaw_tolerance'],
-                           values['goal_stopped_velocity']))
+                           values['goal_stopped_velocity']),
+        output=values['output'], velocity_limits=limits)
+
+
+def check_velocity_limits(output: str, limits: VelocityLimits, prefix: str) -> None:
+    """Refuse a ``twist`` output without a speed or a yaw-rate bound.
+
+    A velocity-interface robot takes the command as it is; Eq. 18 asks C1 e1 of it
+    (0.5 m/s at the paper's start), so it must be bounded.
+
+    Raises:
+        ParameterError: ``PREFIX.max_speed`` or ``PREFIX.max_yaw_rate`` is 0 with ``twist``.
+    """
+    if output != 'twist':
+        return
+    for name in ('max_speed', 'max_yaw_rate'):
+        if getattr(limits, name) <= 0.0:
+            raise ParameterError(f'{prefix}.{name}: expected > 0 with output twist (a velocity '
+                                 f'command must be bounded), got {getattr(limits, name):g}')
 
 
 class ControlOutput(NamedTuple):

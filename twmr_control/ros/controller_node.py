@@ -2,14 +2,21 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """``controller_node``: KC + ISMC on odometry and a moving reference → per-wheel torques.
 
+With ``output: twist`` (velocity-interface robots: diff_drive_controller, Nav2 bases) it sends
+the kinematic controller's (v_d, ω_d) (Eq. 18) on ``cmd_vel`` instead, within the velocity
+limits (``twmr_control.core.velocity_command``); the ISMC and the computed torque are not used.
+
 Topics (relative names, so namespaces and remaps work):
     odom (nav_msgs/Odometry, in): pose of M in odom, twist (v, ω) in base_link.
     reference (nav_msgs/Odometry, in, transient local): R and (v_r, ω_r).
     reference_accel (geometry_msgs/AccelStamped, in, transient local): (v̇_r, ω̇_r) of the
         reference of the same stamp, in linear.x and angular.z; used in ż_d (Eq. 18') when
         ``accel_feedforward``. None ever: ż_d as NOTES §3.
-    wheel_torques (std_msgs/Float64MultiArray, out): [τ_right, τ_left] [N·m]; remap to
-        /effort_controller/commands for a ros2_control JointGroupEffortController.
+    wheel_torques (std_msgs/Float64MultiArray, out; output torque): [τ_right, τ_left] [N·m];
+        remap to /effort_controller/commands for a ros2_control JointGroupEffortController.
+    cmd_vel (geometry_msgs/TwistStamped, out; output twist): (v, ω) in linear.x [m/s],
+        angular.z [rad/s], stamped with the odometry's stamp, frame its child_frame_id; on
+        the ISMC's fields of ~/state NaN, v_d and omega_d the command sent.
     ~/state (std_msgs/Float64MultiArray, out): the step's internals and the reference used;
         ``layout.dim[0].label`` names the fields (``STATE_FIELDS``).
     ~/active (std_msgs/Bool, out, transient local): True from the first step, False from an
@@ -31,7 +38,7 @@ import math
 import time
 from typing import Any, Callable, Dict, List, Optional
 
-from geometry_msgs.msg import AccelStamped, PoseStamped
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from std_msgs.msg import Bool, Float64MultiArray, MultiArrayDimension
@@ -50,7 +57,8 @@ from twmr_control.core.pairing import Odometry as OdometrySample
 from twmr_control.core.pairing import OdometryPairing, Pair
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
-from twmr_control.ros.conversions import read_accel, read_odometry, stamp_to_ns
+from twmr_control.core.velocity_command import twist_step, VelocityLimiter
+from twmr_control.ros.conversions import fill_twist, read_accel, read_odometry, stamp_to_ns
 from twmr_control.ros.node import (
     ACCEPT,
     CONTROL_QOS,
@@ -86,7 +94,14 @@ class ControllerNode(TwmrNode):
         self.state = ControllerState()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._torque_pub = self.publisher(Float64MultiArray, 'wheel_torques', STREAM_QOS)
+        self.twist_output = self.config.output == 'twist'  # read-only
+        self.limiter = VelocityLimiter(self.config.velocity_limits, 1.0 / self.config.rate_hz)
+        if self.twist_output:
+            self._twist_pub = self.publisher(TwistStamped, 'cmd_vel', STREAM_QOS)
+        else:
+            self._torque_pub = self.publisher(Float64MultiArray, 'wheel_torques', STREAM_QOS)
+        self._twist_msg = TwistStamped()
+        self._twist_msg.header.frame_id = 'base_link'
         self._state_pub = self.publisher(Float64MultiArray, '~/state', STREAM_QOS)
         self._active_pub = self.publisher(Bool, '~/active', LATCHED_QOS)
         self._active = False
@@ -111,6 +126,7 @@ class ControllerNode(TwmrNode):
         self._last_odom_wall: Optional[float] = None
         self._timed_out = False
         self.published_torques = 0
+        self.published_twists = 0
         self.published_states = 0
         self.published_active = 0
         self.odom_timeouts = 0
@@ -140,6 +156,8 @@ class ControllerNode(TwmrNode):
         if not apply:
             return
         self.config = config
+        if hasattr(self, 'limiter'):
+            self.limiter.limits = config.velocity_limits
         self._odom_timeout_s = flat['odom_timeout_s']
         reliable = {'auto': exact, 'reliable': True, 'best_effort': False}[flat['odom_qos']]
         self._odom_qos = STREAM_QOS if reliable else CONTROL_QOS
@@ -216,10 +234,13 @@ class ControllerNode(TwmrNode):
         odometry = OdometrySample(*read_odometry(msg))
         if not self.pairing.accept(odometry):
             return
+        if msg.child_frame_id:
+            self._twist_msg.header.frame_id = msg.child_frame_id
         self._last_odom_wall = now = time.monotonic()
         if self._timed_out:
             self._timed_out = False
             self.state.reset()
+            self.limiter.reset()
             self.get_logger().info('odometry is back: integral restarted from zero')
         self._compute(self.pairing.match(odometry, now))
 
@@ -229,16 +250,29 @@ class ControllerNode(TwmrNode):
         odometry, reference, accel = pair
         t_ns = odometry.t_ns
         t = t_ns * 1e-9
-        output = control_step(self.state, self.config, t, odometry, reference, accel)
-        tau_r, tau_l = output.tau_r, output.tau_l
-        if not (math.isfinite(tau_r) and math.isfinite(tau_l)):  # never publish NaN/Inf
-            self.pairing.dropped_nonfinite += 1
-            self.state.reset()
-            self._warn('nonfinite_out', 'control law gave a non-finite torque; sent zero')
-            tau_r = tau_l = 0.0
-        self._torque_msg.data = [tau_r, tau_l]
-        self._torque_pub.publish(self._torque_msg)
-        self.published_torques += 1
+        if self.twist_output:
+            output = twist_step(self.limiter, self.config, t, odometry, reference, accel)
+            tau_r, tau_l = output.tau_r, output.tau_l
+            if not (math.isfinite(output.v_d) and math.isfinite(output.omega_d)):
+                self.pairing.dropped_nonfinite += 1  # never publish NaN/Inf: no command
+                self.limiter.reset()
+                self._warn('nonfinite_out', 'kinematic law gave a non-finite velocity; '
+                           'sent nothing')
+                return
+            self._twist_pub.publish(fill_twist(self._twist_msg, t_ns, output.v_d,
+                                               output.omega_d))
+            self.published_twists += 1
+        else:
+            output = control_step(self.state, self.config, t, odometry, reference, accel)
+            tau_r, tau_l = output.tau_r, output.tau_l
+            if not (math.isfinite(tau_r) and math.isfinite(tau_l)):  # never publish NaN/Inf
+                self.pairing.dropped_nonfinite += 1
+                self.state.reset()
+                self._warn('nonfinite_out', 'control law gave a non-finite torque; sent zero')
+                tau_r = tau_l = 0.0
+            self._torque_msg.data = [tau_r, tau_l]
+            self._torque_pub.publish(self._torque_msg)
+            self.published_torques += 1
         self._state_msg.data = [t, output.e1, output.e2, output.e3, output.v_d, output.omega_d,
                                 output.e_v1, output.e_v2, output.s1, output.s2, output.u1,
                                 output.u2, tau_r, tau_l, *reference, float(output.saturated),
@@ -262,13 +296,20 @@ class ControllerNode(TwmrNode):
             self.odom_timeouts += 1
             # from before the stop: never computed after it
             self.pairing.drop_pending('still waiting at the odometry timeout')
-            self._torque_msg.data = [0.0, 0.0]
-            self._torque_pub.publish(self._torque_msg)
-            self.published_torques += 1
+            if self.twist_output:
+                self._twist_pub.publish(fill_twist(   # stamped now: when it is decided
+                    self._twist_msg, self.get_clock().now().nanoseconds, 0.0, 0.0))
+                self.published_twists += 1
+                self.limiter.reset()
+            else:
+                self._torque_msg.data = [0.0, 0.0]
+                self._torque_pub.publish(self._torque_msg)
+                self.published_torques += 1
             if self._active:
                 self._set_active(False)
             self.get_logger().warning(
-                f'no odometry for {self._odom_timeout_s:g} s: sent zero torque, integral frozen')
+                f'no odometry for {self._odom_timeout_s:g} s: sent a zero '
+                f'{"velocity" if self.twist_output else "torque"}, integral frozen')
         self._compute(self.pairing.poll(now))
 
     def _set_active(self, active: bool) -> None:
@@ -278,6 +319,7 @@ class ControllerNode(TwmrNode):
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Any:
         self.state.reset()
+        self.limiter.reset()
         response.success = True
         response.message = 'integral state cleared'
         return response

@@ -55,6 +55,19 @@ def read_odometry(msg: Any) -> Tuple[int, float, float, float, float, float]:
             msg.twist.twist.angular.z)
 
 
+def fill_twist(msg: Any, t_ns: int, v: float, omega: float) -> Any:
+    """geometry_msgs/TwistStamped: v [m/s] in linear.x, ω [rad/s] in angular.z (body frame)."""
+    ns_to_stamp(msg.header.stamp, t_ns)
+    msg.twist.linear.x = v
+    msg.twist.angular.z = omega
+    return msg
+
+
+def read_twist(msg: Any) -> Tuple[int, float, float]:
+    """(t [ns], v [m/s], ω [rad/s]) from geometry_msgs/TwistStamped."""
+    return stamp_to_ns(msg.header.stamp), msg.twist.linear.x, msg.twist.angular.z
+
+
 def fill_accel(msg: Any, t_ns: int, dv: float, domega: float) -> Any:
     """geometry_msgs/AccelStamped: v̇ [m/s²] in linear.x, ω̇ [rad/s²] in angular.z."""
     ns_to_stamp(msg.header.stamp, t_ns)

@@ -2,10 +2,10 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The offline runner: plant at its rate, controller sampled at its rate with zero-order hold.
 
-The loop calls ``Plant.advance``, ``Trajectory.sample`` and ``control_step``, as the ROS
-graph's plant, path and controller nodes do. With odometry faults
-(``Scenario.odometry.active``) the controller sees what an ``OdometryChannel`` publishes and
-the plant runs under its ``CommandWatchdog``.
+The loop calls ``Plant.advance``, ``Trajectory.sample`` and ``control_step`` (``twist_step``
+with ``output: twist``), as the ROS graph's plant, path and controller nodes do. With
+odometry faults (``Scenario.odometry.active``) the controller sees what an
+``OdometryChannel`` publishes and the plant runs under its ``CommandWatchdog``.
 """
 from __future__ import annotations
 
@@ -15,8 +15,16 @@ from typing import Any, Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
-from twmr_control.core.controller import control_step, ControllerState, Measurement
+from twmr_control.core.controller import (
+    control_step,
+    ControllerConfig,
+    ControllerState,
+    ControlOutput,
+    Measurement,
+)
 from twmr_control.core.goal import GoalTolerance
+from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
+from twmr_control.core.velocity_command import twist_step, VelocityLimiter
 from twmr_sim.offline.metrics import compute_metrics, GoalWatch
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
@@ -27,6 +35,32 @@ from twmr_sim.plant.watchdog import CommandWatchdog
 # Called now and then with the simulated time reached [s]; it only observes the run.
 RunProgress = Callable[[float], None]
 PROGRESS_STEPS = 1000  # control steps between two progress calls (10 s at 100 Hz)
+# One controller step: (t [s], measured, reference, accel) -> (output, the two command numbers)
+ControllerStep = Callable[[float, Measurement, ReferencePoint, Optional[ReferenceAccel]],
+                          Tuple[ControlOutput, Tuple[float, float]]]
+
+
+def controller_step(config: ControllerConfig, period_ns: int) -> ControllerStep:
+    """The controller of ``config.output``, as ``controller_node`` runs it, with its state.
+
+    ``torque``: ``control_step`` (KC + ISMC), the command (τ_r, τ_l) [N·m]. ``twist``:
+    ``twist_step`` (Eq. 18 within the limits), the command (v, ω) [m/s, rad/s].
+    """
+    if config.output == 'twist':
+        limiter = VelocityLimiter(config.velocity_limits, period_ns * 1e-9)
+
+        def twist(t: float, measured: Measurement, reference: ReferencePoint,
+                  accel: Optional[ReferenceAccel]) -> Tuple[ControlOutput, Tuple[float, float]]:
+            output = twist_step(limiter, config, t, measured, reference, accel)
+            return output, (output.v_d, output.omega_d)
+        return twist
+    state = ControllerState()
+
+    def torque(t: float, measured: Measurement, reference: ReferencePoint,
+               accel: Optional[ReferenceAccel]) -> Tuple[ControlOutput, Tuple[float, float]]:
+        output = control_step(state, config, t, measured, reference, accel)
+        return output, (output.tau_r, output.tau_l)
+    return torque
 
 
 def fault_counts(channel: OdometryChannel, watchdog: CommandWatchdog,
@@ -105,25 +139,25 @@ def run_offline(scenario: Scenario, progress: Optional[RunProgress] = None,
     if scenario.odometry.active:
         return _run_with_faulty_odometry(scenario, progress, watch)
     plant = make_plant(scenario.plant)
-    state = ControllerState()
     config = scenario.controller
+    period = scenario.control_period_ns
+    step = controller_step(config, period)
     sample = scenario.trajectory.sample
     accel = scenario.trajectory.accel if scenario.trajectory.has_accel else None
-    period = scenario.control_period_ns
     steps = scenario.steps
     rows: List[Tuple[float, ...]] = []
     started = time.perf_counter()
     for k in range(steps + 1):
         t = plant.t
         reference = sample(t)
-        output = control_step(state, config, t, Measurement(*plant.odometry[:5]), reference,
-                              None if accel is None else accel(t))
+        output, command = step(t, Measurement(*plant.odometry[:5]), reference,
+                               None if accel is None else accel(t))
         rows.append(timeseries_row(t, plant.state, reference, (output.s1, output.s2),
-                                   (output.tau_r, output.tau_l)))
+                                   plant.command_effort(*command)))
         if watch is not None and watch.reached(rows[-1]):
             break
         if k < steps:
-            plant.advance(output.tau_r, output.tau_l, period)
+            plant.advance(*command, period)
         if progress is not None and (k % PROGRESS_STEPS == 0 or k == steps):
             progress(t)
     wall = time.perf_counter() - started
@@ -149,11 +183,11 @@ def _run_with_faulty_odometry(scenario: Scenario, progress: Optional[RunProgress
     watchdog = CommandWatchdog(plant, scenario.watchdog)
     channel = OdometryChannel(scenario.odometry, scenario.control_period_ns,
                               scenario.plant.robot)
-    state = ControllerState()
     config = scenario.controller
+    period = scenario.control_period_ns
+    step = controller_step(config, period)
     sample = scenario.trajectory.sample
     accel = scenario.trajectory.accel if scenario.trajectory.has_accel else None
-    period = scenario.control_period_ns
     steps = scenario.steps
     rows: List[Tuple[float, ...]] = []
     nan = float('nan')
@@ -166,9 +200,9 @@ def _run_with_faulty_odometry(scenario: Scenario, progress: Optional[RunProgress
         measurement = channel.measure(plant.t_ns, plant.odometry)
         if measurement is not None:
             stamp = measurement[0] * 1e-9
-            output = control_step(state, config, stamp, Measurement(*measurement[1][:5]),
-                                  sample(stamp), None if accel is None else accel(stamp))
-            watchdog.command(output.tau_r, output.tau_l)
+            output, command = step(stamp, Measurement(*measurement[1][:5]), sample(stamp),
+                                   None if accel is None else accel(stamp))
+            watchdog.command(*command)
             s1, s2 = output.s1, output.s2
             controller_steps += 1
         tau_r, tau_l = watchdog.torque()

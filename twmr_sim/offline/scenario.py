@@ -108,8 +108,9 @@ class Scenario:
             duration_s: Simulated time [s] (default: the path's duration).
 
         Raises:
-            ParameterError: A parameter is missing or out of range, or plant and controller
-                do not share a control period.
+            ParameterError: A parameter is missing or out of range, plant and controller
+                do not share a control period, or the controller's output is not what the
+                plant's input takes.
         """
         plant_flat = node_parameters(files, 'plant_node')
         controller_flat = node_parameters(files, 'controller_node')
@@ -125,6 +126,11 @@ class Scenario:
                 'control_rate_hz: expected one control period for plant and controller, a '
                 f'whole number of plant steps (plant_node.rate_hz = {plant.rate_hz:g}), got '
                 f'{plant_period} ns for the plant and {period} ns for the controller')
+        wanted = {'torque': 'torque', 'velocity': 'twist'}[plant.input]
+        if controller.output != wanted:
+            raise ParameterError(
+                f'controller_node.output: expected {wanted!r} for plant_node.input '
+                f'{plant.input!r} (twist drives a velocity input), got {controller.output!r}')
         watchdog = watchdog_config_from_parameters(plant_flat)
         check_command_timeout(watchdog, period)
         duration = trajectory.duration if duration_s is None else positive(

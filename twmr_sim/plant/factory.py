@@ -2,17 +2,19 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The one place that turns a ``PlantConfig`` into a plant: the model or the MuJoCo engine.
 
-The offline runner and ``plant_node`` both call ``make_plant``; MuJoCo (the ``[mujoco]``
+The offline runner and ``plant_node`` both call ``make_plant``; ``input`` velocity gives the
+velocity-servo robot (``velocity_plant``); MuJoCo (the ``[mujoco]``
 extra) is imported only when ``engine`` is ``mujoco``.
 """
 from __future__ import annotations
 
 from twmr_control.core.errors import ParameterError
 from twmr_sim.plant.simulator import Plant, PlantConfig
+from twmr_sim.plant.velocity_plant import VelocityPlant
 
 
 def make_plant(config: PlantConfig, prefix: str = 'plant_node') -> Plant:
-    """The plant of ``config.engine``: ``Plant`` (Eq. 12, RK4) or ``MujocoPlant``.
+    """The plant of ``config``: ``Plant`` (Eq. 12, RK4), ``MujocoPlant`` or ``VelocityPlant``.
 
     Args:
         config: The plant's configuration.
@@ -22,6 +24,8 @@ def make_plant(config: PlantConfig, prefix: str = 'plant_node') -> Plant:
         ParameterError: ``PREFIX.engine`` is ``mujoco`` and MuJoCo is not installed, or the
             engine refused the generated model.
     """
+    if config.input == 'velocity':
+        return VelocityPlant(config)
     if config.engine == 'model':
         return Plant(config)
     try:

@@ -12,6 +12,7 @@ from twmr_sim.plant.disturbance import KINDS
 
 TIMEOUT_ACTIONS = ('zero', 'brake')
 ENGINES = ('model', 'mujoco')
+INPUTS = ('torque', 'velocity')
 MUJOCO_INTEGRATORS = ('implicitfast', 'Euler', 'RK4', 'implicit')
 
 _DISTURBANCE = (
@@ -53,6 +54,12 @@ PLANT_SCHEMA = Schema('plant_node', tuple(replace(param, read_only=True) for par
           'physics of the simulated robot: model (Eq. 12, RK4) or mujoco (MuJoCo: contact, '
           'friction, slip; odom by dead reckoning)', choices=ENGINES),
     *group('mujoco', _MUJOCO),
+    Param('input', 'string', 'torque',
+          'what the robot takes: torque (wheel_torques) or velocity (cmd_vel, per-wheel '
+          'velocity servos with a first-order lag; engine model only)', choices=INPUTS),
+    Param('wheel_servo_tau_s', 'double', 0.05,
+          'input velocity: time constant of the wheel velocity servos [s]', 0.0, 10.0,
+          low_open=True),
     *group('robot', (replace(param, description='true robot: ' + param.description)
                      for param in ROBOT_PARAMS)),
     Param('initial_pose.x', 'double', FROM_CONFIG, 'start of M, at rest: x [m]'),

@@ -42,6 +42,9 @@ class PlantConfig:
         wheel_friction: viscous wheel friction c_f [N·m·s/rad]; 0 = frictionless.
         engine: ``model`` (this module: Eq. 12 by RK4) or ``mujoco`` (``mujoco_plant``).
         mujoco: the MuJoCo engine's settings (``engine`` ``mujoco``).
+        input: ``torque`` (wheel torques) or ``velocity`` (``velocity_plant``: wheel velocity
+            servos, the command is (v, ω)).
+        wheel_servo_tau_s: the velocity servos' time constant τ_s [s] (``input`` velocity).
     """
 
     robot: RobotParameters
@@ -52,6 +55,8 @@ class PlantConfig:
     wheel_friction: float = 0.0
     engine: str = 'model'
     mujoco: MujocoConfig = MujocoConfig()
+    input: str = 'torque'
+    wheel_servo_tau_s: float = 0.05
 
     @property
     def step_ns(self) -> int:
@@ -100,6 +105,13 @@ class Plant:
         _, _, _, v, omega = self.state[:5]
         robot = self.config.robot
         return (v + robot.b * omega) / robot.r, (v - robot.b * omega) / robot.r
+
+    def command_effort(self, first: float, second: float) -> Tuple[float, float]:
+        """The torques [N·m] (right, left) that a command of two numbers applies now.
+
+        Here the command is the torques themselves; a ``VelocityPlant``'s is (v, ω).
+        """
+        return first, second
 
     def limit(self, tau_r: float, tau_l: float) -> Tuple[float, float]:
         """The torques the actuators deliver: clipped to ±torque_limit_nm when a limit is set."""
@@ -220,7 +232,8 @@ def plant_config_from_parameters(flat: Mapping[str, Any],
     Raises:
         ParameterError: A parameter ``PLANT_SCHEMA`` refuses, an RK4 rate without a whole
             number of nanoseconds per step, or a robot the MuJoCo engine cannot build (engine
-            ``mujoco``, ``check_mujoco_robot``); named ``PREFIX.NAME``.
+            ``mujoco``, ``check_mujoco_robot``), or what a velocity input has not
+            (``check_velocity_input``); named ``PREFIX.NAME``.
     """
     values = plant_parameters(flat, prefix)
     rate = values['rate_hz']
@@ -231,6 +244,7 @@ def plant_config_from_parameters(flat: Mapping[str, Any],
     mujoco = MujocoConfig(**subtree(values, 'mujoco'))
     if values['engine'] == 'mujoco':
         check_mujoco_robot(robot, mujoco, 1.0 / rate, prefix)
+    check_velocity_input(values, prefix)
     return PlantConfig(
         robot=robot,
         rate_hz=rate,
@@ -242,4 +256,25 @@ def plant_config_from_parameters(flat: Mapping[str, Any],
         wheel_friction=values['wheel_friction'],
         engine=values['engine'],
         mujoco=mujoco,
+        input=values['input'],
+        wheel_servo_tau_s=values['wheel_servo_tau_s'],
     )
+
+
+def check_velocity_input(values: Mapping[str, Any], prefix: str = 'plant_node') -> None:
+    """Refuse what a velocity-servo plant (``input`` velocity) has not.
+
+    Its servos follow the command whatever the load, so a torque limit or a disturbance
+    (both torques) would be silently ignored; and only the model engine has the servos.
+
+    Raises:
+        ParameterError: ``PREFIX.engine``, ``PREFIX.torque_limit_nm`` or
+            ``PREFIX.disturbance.kind`` set beside ``input`` velocity.
+    """
+    if values['input'] != 'velocity':
+        return
+    for name, wanted in (('engine', 'model'), ('torque_limit_nm', 0.0),
+                         ('disturbance.kind', 'none')):
+        if values[name] != wanted:
+            raise ParameterError(f'{prefix}.{name}: expected {wanted!r} with input velocity, '
+                                 f'got {values[name]!r}')

@@ -115,7 +115,7 @@ class CommandWatchdog:
         if self.timed_out:
             return self.plant.timeout_torque(self.config.timeout_action,
                                              self.config.brake_torque_nm)
-        return self.command_torque
+        return self.plant.command_effort(*self.command_torque)
 
     def advance(self, duration_ns: int) -> State:
         """Advance the plant ``duration_ns`` (whole plant steps) under the watchdog."""

@@ -171,7 +171,8 @@ class InProcessGraph:
                 'joint_states': states, 'reference': self.path.published,
                 'path': self.path.published_paths, 'reference_accel': self.path.published_accel,
                 'path_node/goal': self.path.published_goals,
-                'wheel_torques': self.controller.published_torques,
+                **({'cmd_vel': self.controller.published_twists} if self.controller.twist_output
+                   else {'wheel_torques': self.controller.published_torques}),
                 'controller_node/state': self.controller.published_states,
                 'controller_node/active': self.controller.published_active,
                 'controller_node/goal_reached': self.controller.published_goal_reached}

@@ -6,7 +6,9 @@ Integrates the plant of ``engine`` (``factory.make_plant``) and publishes what a
 would, plus the truth and the simulation clock.
 
 Topics (relative names):
-    wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m]
+    wheel_torques (std_msgs/Float64MultiArray, in)  [τ_right, τ_left] [N·m] (input torque)
+    cmd_vel (geometry_msgs/TwistStamped, in)  (v, ω) in linear.x, angular.z (input velocity:
+                                           the wheel velocity servos' command)
     odom (nav_msgs/Odometry, out)          pose of M in odom, twist in base_link; stamp = time
                                            of the measurement (``OdometryChannel``: noise,
                                            latency and dropout when configured); on the
@@ -23,6 +25,7 @@ import math
 import time
 from typing import Any, Callable, List, Optional, Tuple
 
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -31,7 +34,7 @@ from std_msgs.msg import Float64MultiArray
 
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S, period_ns
-from twmr_control.ros.conversions import fill_odometry, ns_to_stamp
+from twmr_control.ros.conversions import fill_odometry, ns_to_stamp, read_twist
 from twmr_control.ros.node import CONTROL_QOS, declare_schema, run_node, STREAM_QOS, TwmrNode
 from twmr_sim.plant.dynamics import State
 from twmr_sim.plant.factory import make_plant
@@ -78,9 +81,15 @@ class PlantNode(TwmrNode):
         # lockstep: every reply matters (and none can be stale: the plant waits for it);
         # free-running: the motor driver applies the newest command, never one held back
         # behind a lost one (twmr_control.ros.node.CONTROL_QOS)
-        self._torque_sub = self.subscription(Float64MultiArray, 'wheel_torques',
-                                             self._on_torque,
-                                             reliable if self._lockstep else CONTROL_QOS)
+        # input velocity: the same rules for cmd_vel (v, ω), the watchdog holding it
+        self._velocity_input = self.plant.config.input == 'velocity'
+        command_qos = reliable if self._lockstep else CONTROL_QOS
+        if self._velocity_input:
+            self._torque_sub = self.subscription(TwistStamped, 'cmd_vel', self._on_twist,
+                                                 command_qos)
+        else:
+            self._torque_sub = self.subscription(Float64MultiArray, 'wheel_torques',
+                                                 self._on_torque, command_qos)
         self._clock_msg = ClockMsg()
         self._odom_msg = Odometry()
         self._truth_msg = Odometry()
@@ -183,8 +192,8 @@ class PlantNode(TwmrNode):
                 f'({self.count_publishers(self._torque_sub.topic_name)} now)')
         elif self._waiting_since is not None and \
                 time.monotonic() - self._waiting_since >= WAIT_REPORT_S:
-            self.get_logger().info(f'lockstep: waiting for the wheel_torques reply to '
-                                   f't = {self.plant.t:.3f} s; not advancing')
+            self.get_logger().info(f'lockstep: waiting for the {self._torque_sub.topic_name} '
+                                   f'reply to t = {self.plant.t:.3f} s; not advancing')
 
     # ------------------------------------------------------------ commands
     def _valid_command(self, msg: Float64MultiArray) -> Optional[Tuple[float, float]]:
@@ -200,10 +209,26 @@ class PlantNode(TwmrNode):
             return None
         return float(data[0]), float(data[1])
 
+    def _on_twist(self, msg: TwistStamped) -> None:
+        _, v, omega = read_twist(msg)
+        if not (math.isfinite(v) and math.isfinite(omega)):
+            self.refused_commands += 1
+            now = time.monotonic()
+            if now - self._last_warning >= 1.0:
+                self._last_warning = now
+                self.get_logger().warning(
+                    f'refused cmd_vel ({v!r}, {omega!r}): expected finite v [m/s] and omega '
+                    f'[rad/s] ({self.refused_commands} refused so far)')
+            return
+        self._take_command((float(v), float(omega)))
+
     def _on_torque(self, msg: Float64MultiArray) -> None:
         command = self._valid_command(msg)
         if command is None:
             return
+        self._take_command(command)
+
+    def _take_command(self, command: Tuple[float, float]) -> None:
         if not self._lockstep:
             self.watchdog.command(*command)
             return
