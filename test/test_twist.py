@@ -109,3 +109,11 @@ def test_paper_path_on_the_velocity_plant_within_1cm() -> None:
 
 def test_initial_pose_kept() -> None:
     assert _scenario().plant.initial_pose == Pose2D(0.22, 0.35, math.radians(30.0))
+
+
+def test_compare_puts_kc_twist_beside_ismc_on_the_same_scenarios() -> None:
+    from twmr_sim.analysis.compare import load_matrix, plant_label
+    cells = load_matrix(['nominal', 'torque_limit'], ['ismc', 'kc_twist'], duration_s=1.0)
+    assert [(name, law, plant_label(s)) for name, law, s in cells] == [
+        ('nominal', 'ismc', 'model'), ('nominal', 'kc_twist', 'velocity'),
+        ('torque_limit', 'ismc', 'model')]  # a servo cannot stand in for a torque limit

@@ -4,10 +4,12 @@
 
 Each cell is one offline run of ``config/scenarios/SCENARIO.yaml`` (over config/paper.yaml)
 with ``controller_node.law=LAW`` on top, and ``plant_node.engine=PLANT`` when plants are
-given (else the scenario's own plant); its metrics are those of ``metrics.json``, on the
-true state. Outputs: ``comparison.json`` (one entry per cell: the metrics plus ``scenario``,
-``law`` and ``plant``), ``comparison.md`` (a table) and ``comparison.png`` (error RMS and
-torque total variation per scenario, law and plant).
+given (else the scenario's own plant); the pseudo-law ``kc_twist`` is the kinematic
+controller alone on cmd_vel to the velocity-servo plant (``velocity``), beside KC + ISMC on
+torques. Each cell's metrics are those of ``metrics.json``, on the true state. Outputs:
+``comparison.json`` (one entry per cell: the metrics plus ``scenario``, ``law`` and
+``plant``), ``comparison.md`` (a table) and ``comparison.png`` (error RMS and torque total
+variation per scenario, law and plant).
 """
 from __future__ import annotations
 
@@ -15,12 +17,19 @@ import json
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
+from twmr_control.core.controller import LAWS
 from twmr_control.core.errors import ParameterError
 from twmr_sim.offline.outputs import staged_output
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import available_scenarios, Scenario
 
 Cell = Dict[str, Any]
+#: The kinematic controller alone (Eq. 18) on cmd_vel to a velocity-servo robot.
+KC_TWIST = 'kc_twist'
+TORQUE_INTERFACE = ('controller_node.output=torque', 'plant_node.input=torque')
+VELOCITY_INTERFACE = ('controller_node.output=twist', 'plant_node.input=velocity')
+#: What ``--laws`` takes: the control laws and ``KC_TWIST``.
+COMPARE_LAWS = (*LAWS, KC_TWIST)
 
 
 def scenario_label(name_or_file: str) -> str:
@@ -93,11 +102,43 @@ def load_matrix(scenarios: Sequence[str], laws: Sequence[str],
         law); the plant is ``Scenario.plant.engine``.
     """
     engines: Sequence[Optional[str]] = [None] if plants is None else plants
-    return [(scenario_label(name), law,
-             Scenario.load(overrides=[f'controller_node.law={law}'] + (
-                 [] if plant is None else [f'plant_node.engine={plant}']),
-                 duration_s=duration_s, scenario=name))
-            for name in scenarios for plant in engines for law in laws]
+    cells = []
+    for name in scenarios:
+        for plant in engines:
+            for law in laws:
+                scenario = _cell_scenario(name, law, plant, duration_s)
+                if scenario is not None:
+                    cells.append((scenario_label(name), law, scenario))
+    return cells
+
+
+def _cell_scenario(name: str, law: str, plant: Optional[str],
+                   duration_s: Optional[float]) -> Optional[Scenario]:
+    """One cell's Scenario; None for ``KC_TWIST`` where a velocity servo cannot stand in.
+
+    A law of ``controller.LAWS`` runs KC + ISMC on torques (``output: torque``, ``input:
+    torque``); ``KC_TWIST`` the kinematic controller alone on cmd_vel to the velocity-servo
+    plant (``output: twist``, ``input: velocity``), on the model engine, where the scenario's
+    plant has no disturbance and no torque limit (both torques, which a servo would ignore).
+    """
+    engine = [] if plant is None else [f'plant_node.engine={plant}']
+    if law != KC_TWIST:
+        return Scenario.load(overrides=[f'controller_node.law={law}', *TORQUE_INTERFACE,
+                                        *engine], duration_s=duration_s, scenario=name)
+    if plant not in (None, 'model'):
+        return None
+    try:
+        return Scenario.load(overrides=list(VELOCITY_INTERFACE), duration_s=duration_s,
+                             scenario=name)
+    except ParameterError as exc:
+        if 'with input velocity' in str(exc):
+            return None
+        raise
+
+
+def plant_label(scenario: Scenario) -> str:
+    """The plant column: the engine, or ``velocity`` for the velocity-servo plant."""
+    return 'velocity' if scenario.plant.input == 'velocity' else scenario.plant.engine
 
 
 def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
@@ -121,7 +162,7 @@ def run_matrix(scenarios: Sequence[str], laws: Sequence[str],
     """
     cells: List[Cell] = []
     for name, law, scenario in load_matrix(scenarios, laws, duration_s, plants):
-        cell = {'scenario': name, 'law': law, 'plant': scenario.plant.engine,
+        cell = {'scenario': name, 'law': law, 'plant': plant_label(scenario),
                 **run_offline(scenario).metrics()}
         cells.append(cell)
         if progress is not None:

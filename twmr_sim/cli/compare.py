@@ -7,10 +7,12 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from twmr_control.core.controller import LAWS
 from twmr_sim.analysis.compare import (
     Cell,
+    COMPARE_LAWS,
     format_value,
+    KC_TWIST,
+    load_matrix,
     parse_list,
     parse_scenarios,
     run_matrix,
@@ -24,7 +26,7 @@ from twmr_sim.plant.parameters import ENGINES
 def handle_compare(args: argparse.Namespace) -> int:
     """``twmr compare``: check every cell, run the matrix, write the three files."""
     scenarios = parse_scenarios(args.scenarios)
-    laws = parse_list(args.laws, LAWS, '--laws')
+    laws = parse_list(args.laws, COMPARE_LAWS, '--laws')
     plants = None if args.plants is None else parse_list(args.plants, ENGINES, '--plants')
     out = args.out or default_run_dir('compare')
     command = 'twmr compare' + ''.join(
@@ -34,7 +36,7 @@ def handle_compare(args: argparse.Namespace) -> int:
                                                 ('duration', args.duration))
         if value is not None)
 
-    cell_count = len(scenarios) * len(laws) * (len(plants) if plants else 1)
+    cell_count = len(load_matrix(scenarios, laws, args.duration, plants))
     with progress(cell_count, 'cells', 'twmr compare') as bar:
         def report(cell: Cell) -> None:
             bar.print(f"{cell['scenario']:>26} × {cell['law']:<26} on {cell['plant']:<6} "
@@ -57,7 +59,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--scenarios', default=None, metavar='A,B,…',
                         help='scenario names or files (default: all in config/scenarios)')
     parser.add_argument('--laws', default=None, metavar='LAW,…',
-                        help=f'control laws (default: all: {",".join(LAWS)})')
+                        help=f'control laws (default: all: {",".join(COMPARE_LAWS)}; '
+                        f'{KC_TWIST}: the kinematic controller alone on cmd_vel to the '
+                        f'velocity-servo plant)')
     parser.add_argument('--plants', default=None, metavar='PLANT,…',
                         help=f'run every cell on each of these plants ({",".join(ENGINES)}); '
                              "default: each scenario's own (plant_node.engine)")
