@@ -88,8 +88,9 @@ def test_twist_output_sends_limited_eq18_at_the_odometry_stamp(ros_context):
             assert (v, omega) == (expected.v_d, expected.omega_d)
             assert abs(v) <= config.velocity_limits.max_speed
         # Eq. 18 asks C1 e1 = 0.1 m/s of a robot at 45 mm/s: max_accel holds a step to 2 cm/s
+        # (to the float resolution of wall-clock seconds, ~2.4e-7 s at 1.8e9 s, in dt)
         speeds = [read_twist(msg)[1] for msg in driver.twists]
-        assert np.all(np.abs(np.diff(speeds)) <= 2.0 * 0.01 + 1e-12)
+        assert np.all(np.abs(np.diff(speeds)) <= 2.0 * (0.01 + 1e-6))
         # non-finite odometry: no command, counted
         before = controller.dropped_nonfinite
         driver.odometry(t0 + 6 * PERIOD_NS, (math.nan, 0.395, -0.02, 0.045, 0.01))
@@ -108,3 +109,24 @@ def test_graph_on_the_velocity_plant_equals_offline():
     for index, name in enumerate(TIMESERIES_COLUMNS):
         np.testing.assert_allclose(ros.timeseries[:, index], offline.timeseries[:, index],
                                    rtol=0.0, atol=1e-9, err_msg=f'column {name}')
+
+
+def test_a_recorded_velocity_interface_run_records_cmd_vel_and_reports(tmp_path):
+    """``twmr run`` through ROS with the bag on: cmd_vel (not wheel_torques) is recorded, and
+    ``twmr report`` turns the bag into the same settling as the run itself."""
+    import json
+
+    from twmr_sim.bag.reader import BagReader
+    from twmr_sim.cli.main import main
+
+    out = tmp_path / 'run'
+    assert main(['run', '--scenario', 'velocity_interface', '--duration', '6',
+                 '--out', str(out)]) == 0
+    bag = BagReader(out / 'bag')
+    assert bag.topics['/cmd_vel'].message_count == 601
+    assert '/wheel_torques' not in bag.topics
+    assert main(['report', str(out)]) == 0
+    run_metrics = json.loads((out / 'metrics.json').read_text())
+    report_metrics = json.loads((out / 'report' / 'metrics.json').read_text())
+    assert report_metrics['settling_time_s'] == run_metrics['settling_time_s']
+    assert run_metrics['settling_time_s']['1cm_1deg'] < 4.5

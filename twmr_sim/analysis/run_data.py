@@ -118,16 +118,21 @@ class RunData:
         if truth is None:
             raise BagError(f'{self.source}: expected topic ground_truth or odom, got only: '
                            f'{", ".join(sorted(reader.topics)) or "none"}')
-        reference, torques = reader.require_topics(
-            [topic_name(namespace, 'reference'), topic_name(namespace, 'wheel_torques')])
         state = reader.resolve_topic(topic_name(namespace, STATE_TOPIC))
+        torques = reader.resolve_topic(topic_name(namespace, 'wheel_torques'))
+        # A velocity-interface robot gets cmd_vel instead of wheel_torques; its ~/state rows
+        # say so with NaN torques. Any other bag needs wheel_torques.
+        twist = state is not None and torques is None and \
+            reader.resolve_topic(topic_name(namespace, 'cmd_vel')) is not None
+        wanted = ['reference'] + ([] if twist else ['wheel_torques'])
+        reference, *_ = reader.require_topics([topic_name(namespace, name) for name in wanted])
         self.truth_topic = truth
         poses: Dict[int, Values] = {}
         references: Dict[int, Values] = {}
         commanded: Dict[int, Tuple[float, float]] = {}
         surfaces: Dict[int, Tuple[float, float]] = {}
         loose: List[Tuple[int, Tuple[float, float]]] = []
-        topics = [truth, reference, torques] + ([state] if state else [])
+        topics = [truth, reference] + [topic for topic in (torques, state) if topic]
         for message, msg in reader.deserialized(topics):
             if message.topic == truth:
                 t_ns, values = odometry_values(msg)

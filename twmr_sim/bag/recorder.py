@@ -27,6 +27,7 @@ DEFAULT_TOPICS = (
     'path',
     'path_node/goal',
     'wheel_torques',
+    'cmd_vel',
     'controller_node/state',
     'controller_node/active',
     'controller_node/goal_reached',
