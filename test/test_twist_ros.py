@@ -112,8 +112,11 @@ def test_graph_on_the_velocity_plant_equals_offline():
 
 
 def test_a_recorded_velocity_interface_run_records_cmd_vel_and_reports(tmp_path):
-    """``twmr run`` through ROS with the bag on: cmd_vel (not wheel_torques) is recorded, and
-    ``twmr report`` turns the bag into the same settling as the run itself."""
+    """A recorded velocity-interface run holds cmd_vel, and its report matches the run.
+
+    ``twmr run`` through ROS with the bag on records cmd_vel (not wheel_torques), and
+    ``twmr report`` turns the bag into the same settling as the run itself.
+    """
     import json
 
     from twmr_sim.bag.reader import BagReader
