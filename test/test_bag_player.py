@@ -15,6 +15,7 @@ from nav_msgs.msg import Odometry
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.interfaces import (
     Qos,
@@ -57,12 +58,12 @@ class Collector:
     executor's own latency does not enter the timing checks.
     """
 
-    def __init__(self, context, topics):
+    def __init__(self, context, topics, qos=1000):
         self.node = rclpy.create_node('collector', context=context, enable_rosout=False)
         self.received = {name: [] for name in topics}
         for name, type_name in topics.items():
             self.node.create_subscription(
-                message_type(type_name), name, self._callback(name), 1000, raw=True)
+                message_type(type_name), name, self._callback(name), qos, raw=True)
         self.executor = SingleThreadedExecutor(context=context)
         self.executor.add_node(self.node)
 
@@ -117,8 +118,8 @@ class Collector:
 def collector_factory(ros_context):
     made = []
 
-    def make(topics):
-        made.append(Collector(ros_context, topics))
+    def make(topics, qos=1000):
+        made.append(Collector(ros_context, topics, qos))
         return made[-1]
 
     yield make
@@ -400,3 +401,37 @@ def test_player_process_bad_parameter_exits_1_in_one_line(fixtures_dir):
         cwd=root, env=env, capture_output=True, text=True, timeout=DEADLINE_S)
     assert done.returncode == 1
     assert done.stderr.strip().splitlines() == ['error: player.rate: expected a value > 0, got 0']
+
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+BURST = 5000
+
+
+def burst_bag(folder):
+    """A bag of BURST messages 1 µs apart: 5 ms of bag time."""
+    with BagWriter(folder) as writer:
+        chatter = writer.add_topic('/chatter', 'std_msgs/msg/String')
+        for i in range(BURST):
+            writer.write(chatter, 1_000_000_000 + 1_000 * i,
+                         serialize_message(String(data=f'{i}')))
+    return folder
+
+
+def test_a_burst_replay_reaches_a_reliable_subscriber_whole(tmp_path, collector_factory):
+    """A burst replay reaches a reliable subscriber whole, and in order.
+
+    5000 messages due within 5 ms: the player waits after each for every subscriber's
+    acknowledgement (``wait_for_all_acked``, on by default), so none is overwritten in its
+    publisher's history before the subscriber has it; the subscriber keeps all it has not
+    taken yet (KEEP_ALL), as a reader of a burst must.
+    """
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                          reliability=ReliabilityPolicy.RELIABLE)
+    collector = collector_factory({'/chatter': 'std_msgs/msg/String'}, keep_all)
+    stats = collector.play(burst_bag(tmp_path / 'burst'), PlayOptions(wait_for_subscribers=1),
+                           lambda: len(collector.received['/chatter']) >= BURST)
+    received = [deserialize_message(d, String).data for _, d in collector.received['/chatter']]
+    assert stats.published == {'/chatter': BURST}
+    assert stats.unacked == 0
+    assert received == [f'{i}' for i in range(BURST)]
+

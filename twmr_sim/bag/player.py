@@ -93,6 +93,10 @@ class PlayOptions:
             has this many matched subscribers, or ``wait_timeout`` passed; 0: do not wait.
         wait_timeout: Longest wait for subscribers [s].
         default_depth: Publisher history depth where the bag records none (depth 0).
+        wait_for_all_acked: After each message on a reliable topic with subscribers, wait
+            up to this long [s] until every subscriber has acknowledged it, so that a
+            replay at any rate loses nothing to a reliable subscriber (rosbag2's
+            ``--wait-for-all-acked``); 0: do not wait.
     """
 
     rate: float = 1.0
@@ -104,6 +108,7 @@ class PlayOptions:
     wait_for_subscribers: int = 0
     wait_timeout: float = 5.0
     default_depth: int = 100
+    wait_for_all_acked: float = 1.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -115,6 +120,9 @@ class PlayOptions:
                                             maximum=MAX_CLOCK_HZ))
         set_(self, 'wait_timeout', finite_float('wait_timeout', self.wait_timeout, minimum=0.0,
                                                 maximum=MAX_WAIT_TIMEOUT))
+        set_(self, 'wait_for_all_acked', finite_float(
+            'wait_for_all_acked', self.wait_for_all_acked, minimum=0.0,
+            maximum=MAX_WAIT_TIMEOUT))
         if isinstance(self.topics, str):
             raise ParameterError(f'topics: expected a list of topic names, got {self.topics!r}')
         set_(self, 'topics', tuple(str(t) for t in self.topics if str(t)))
@@ -251,4 +259,8 @@ SCHEMA = Schema(NODE_NAME, [
     Param('default_depth', 'integer', _PLAY_DEFAULTS.default_depth,
           'Publisher depth where the bag records none [messages]', low=1, high=MAX_COUNT,
           read_only=True),
+    Param('wait_for_all_acked', 'double', _PLAY_DEFAULTS.wait_for_all_acked,
+          'Wait up to this long [s] after each reliable message until every subscriber '
+          'acknowledged it (lossless at any rate); 0: do not wait', low=0.0,
+          high=MAX_WAIT_TIMEOUT, read_only=True),
 ])

@@ -21,6 +21,7 @@ from typing import Any, Optional, Protocol, Sequence
 
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -69,6 +70,8 @@ class PlayStats:
         max_lateness_s: Largest delay of a publication after its due time [s].
         subscribers_matched: Whether the wait for subscribers ended with all of them matched.
         stopped: Playback ended by the stop signal.
+        unacked: Reliable messages not acknowledged by every subscriber within
+            ``wait_for_all_acked`` (a subscriber may have lost them).
     """
 
     published: dict[str, int] = field(default_factory=dict)
@@ -79,6 +82,7 @@ class PlayStats:
     max_lateness_s: float = 0.0
     subscribers_matched: bool = True
     stopped: bool = False
+    unacked: int = 0
 
     @property
     def message_count(self) -> int:
@@ -121,6 +125,7 @@ class PlayerNode(Node):
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._bag_publishers: dict[str, Publisher] = {}
+        self._acked: set[str] = set()  # reliable topics whose acknowledgements are awaited
         self._clock_publisher: Optional[Publisher] = None
         try:
             self._configure(bag, options or PlayOptions())
@@ -183,6 +188,8 @@ class PlayerNode(Node):
                     f'topic {name}: the recorded publishers offered different QoS; '
                     'playing it reliable and volatile')
             target = remaps.get(name, name)
+            if choice.reliable and self.options.wait_for_all_acked > 0.0:
+                self._acked.add(name)
             try:
                 self._bag_publishers[name] = self.create_publisher(
                     msg_class, target,
@@ -250,6 +257,7 @@ class PlayerNode(Node):
         timeline = Timeline(origin, self.options.rate)
         clock = self._clock_publisher
         clock_msg = Clock()
+        ack_timeout = Duration(nanoseconds=round(self.options.wait_for_all_acked * NS_PER_S))
         begin = time.monotonic()
         while True:
             stats.loops += 1
@@ -275,8 +283,12 @@ class PlayerNode(Node):
                     stats.clock_messages += 1
                 message = item.message
                 if message is not None:
-                    self._bag_publishers[message.topic].publish(message.data)
+                    publisher = self._bag_publishers[message.topic]
+                    publisher.publish(message.data)
                     stats.published[message.topic] += 1
+                    if message.topic in self._acked and publisher.get_subscription_count() \
+                            and not publisher.wait_for_all_acked(ack_timeout):
+                        stats.unacked += 1
                 lateness = time.monotonic() - due
                 if lateness > stats.max_lateness_s:
                     stats.max_lateness_s = lateness

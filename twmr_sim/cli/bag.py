@@ -68,6 +68,10 @@ def register(subparsers: Any) -> None:
                       help='before playing, wait for N subscribers on every topic')
     play.add_argument('--wait-timeout', type=float, default=5.0, metavar='S',
                       help='longest wait for subscribers (default 5)')
+    play.add_argument('--wait-for-all-acked', type=float, default=1.0, metavar='S',
+                      help='after each reliable message wait up to S seconds until every '
+                           'subscriber acknowledged it, so nothing is lost at any rate '
+                           '(default 1; 0: do not wait)')
     play.set_defaults(handler=_play)
 
 
@@ -113,7 +117,8 @@ def _play(args: argparse.Namespace) -> int:
                           topics=tuple(args.topics or ()), remap=tuple(args.remap or ()),
                           clock_hz=args.clock or 0.0,
                           wait_for_subscribers=args.wait_for_subscribers,
-                          wait_timeout=args.wait_timeout)
+                          wait_timeout=args.wait_timeout,
+                          wait_for_all_acked=args.wait_for_all_acked)
     reader = BagReader(args.bag)
     if options.topics:
         reader.require_topics(options.topics)
