@@ -51,7 +51,7 @@ def make_missing(tmp_path):
 def make_empty_directory(tmp_path):
     (tmp_path / 'empty_dir').mkdir()
     (tmp_path / 'empty_dir' / 'notes.txt').write_text('not a bag')
-    return tmp_path / 'empty_dir', 'no metadata.yaml and no .mcap'
+    return tmp_path / 'empty_dir', 'no metadata.yaml and no .mcap, .db3 or .bag file'
 
 
 def make_empty_bag(tmp_path):
@@ -95,22 +95,41 @@ def make_future_version(tmp_path):
     return bag, 'unsupported metadata version 10'
 
 
-def make_sqlite_bag(tmp_path):
+def make_unsupported_storage(tmp_path):
+    bag = write_bag(tmp_path / 'rosbag_v2')
+    metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    metadata['rosbag2_bagfile_information']['storage_identifier'] = 'rosbag_v2'
+    (bag / 'metadata.yaml').write_text(yaml.safe_dump(metadata))
+    return bag, "storage 'rosbag_v2' is not supported (expected mcap or sqlite3)"
+
+
+def make_sqlite_bag_of_mcap_files(tmp_path):
     bag = write_bag(tmp_path / 'sqlite')
     metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())
     metadata['rosbag2_bagfile_information']['storage_identifier'] = 'sqlite3'
     (bag / 'metadata.yaml').write_text(yaml.safe_dump(metadata))
-    return bag, "storage 'sqlite3' is not supported"
+    return bag, 'sqlite_0.mcap: not an SQLite 3 database (bad magic bytes)'
+
+
+def make_not_sqlite(tmp_path):
+    (tmp_path / 'bag.db3').write_bytes(b'x')
+    return tmp_path / 'bag.db3', 'not an SQLite 3 database'
+
+
+def make_not_ros1(tmp_path):
+    (tmp_path / 'old.bag').write_bytes(b'#ROSBAG V1.2\n' + bytes(100))
+    return tmp_path / 'old.bag', 'not a ROS 1 bag (expected #ROSBAG V2.0)'
 
 
 def make_wrong_suffix(tmp_path):
-    (tmp_path / 'bag.db3').write_bytes(b'x')
-    return tmp_path / 'bag.db3', 'expected a bag directory or an .mcap file'
+    (tmp_path / 'bag.txt').write_bytes(b'x')
+    return tmp_path / 'bag.txt', 'expected a bag directory, or an .mcap, .db3 or ROS 1 .bag file'
 
 
 FAULTS = [make_missing, make_empty_directory, make_empty_bag, make_unreadable_truncation,
           make_zero_byte_mcap, make_not_mcap, make_missing_listed_file, make_bad_yaml,
-          make_future_version, make_sqlite_bag, make_wrong_suffix]
+          make_future_version, make_unsupported_storage, make_sqlite_bag_of_mcap_files,
+          make_not_sqlite, make_not_ros1, make_wrong_suffix]
 
 
 @pytest.mark.parametrize('make', FAULTS, ids=lambda f: f.__name__[5:])

@@ -30,6 +30,7 @@ from twmr_sim.analysis.run_data import (
     Values,
 )
 from twmr_sim.bag.reader import BagReader
+from twmr_sim.bag.storage import skipped_note, SkippedRecord
 from twmr_sim.errors import BagError
 
 REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R used
@@ -51,12 +52,14 @@ class ReplayCheck(NamedTuple):
         mismatches: Of those, the ones not equal to the last bit.
         worst_nm: The largest |Δτ| of a wheel [N·m].
         first: (stamp [ns], replayed, recorded) of the first mismatch, or None.
+        skipped_records: The damaged records of the bag that were skipped.
     """
 
     compared: int
     mismatches: int
     worst_nm: float
     first: Optional[Tuple[int, Torque, Torque]]
+    skipped_records: Tuple[SkippedRecord, ...] = ()
 
 
 def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str]
@@ -81,7 +84,8 @@ def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str
     return load_parameters(config, list(overrides))
 
 
-def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Replayed]:
+def replay(run: Path, files: Dict[str, Any], namespace: str = '',
+           reader: Optional[BagReader] = None) -> Iterator[Replayed]:
     """Feed a recorded run's odometry to a fresh controller.
 
     With the controller's ``~/state`` in the bag the replay follows it: the stamps it
@@ -94,6 +98,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
         run: A run folder, a bag folder or an ``.mcap`` file.
         files: The parameters (``replay_parameters``); ``controller_node``'s are used.
         namespace: Robot namespace of the topics.
+        reader: The run's bag, opened already (``None``: opened here).
 
     Yields:
         (odometry stamp [ns], replayed (τ_right, τ_left) [N·m], recorded torque or None).
@@ -103,7 +108,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     """
     flat = node_parameters(files, 'controller_node')
     config = controller_config_from_parameters(flat)
-    reader = BagReader(bag_path(run))
+    reader = reader or BagReader(bag_path(run))
     odom, reference = reader.require_topics([topic_name(namespace, 'odom'),
                                              topic_name(namespace, 'reference')])
     state_topic = reader.resolve_topic(topic_name(namespace, STATE_TOPIC))
@@ -232,7 +237,8 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
     compared = mismatches = 0
     worst = 0.0
     first: Optional[Tuple[int, Torque, Torque]] = None
-    for t_ns, replayed, recorded in replay(Path(run), files, namespace):
+    reader = BagReader(bag_path(Path(run)))
+    for t_ns, replayed, recorded in replay(Path(run), files, namespace, reader):
         if recorded is None:
             continue
         compared += 1
@@ -243,7 +249,9 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
             if first is None:
                 first = (t_ns, replayed, recorded)
     if compared == 0:
+        damage = skipped_note(reader.skipped_records)
         raise BagError(f'{bag_path(Path(run))}: expected recorded torques to compare with '
                        f'({STATE_TOPIC} with tau_r, tau_l, and a step where the integral is '
-                       'known: the first or one after an odometry timeout, S = e_v), got none')
-    return ReplayCheck(compared, mismatches, worst, first)
+                       'known: the first or one after an odometry timeout, S = e_v), got none'
+                       + (f' ({damage})' if damage else ''))
+    return ReplayCheck(compared, mismatches, worst, first, reader.skipped_records)

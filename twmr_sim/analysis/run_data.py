@@ -18,6 +18,7 @@ import numpy as np
 
 from twmr_control.core.time import NS_PER_S
 from twmr_sim.bag.reader import BagReader
+from twmr_sim.bag.storage import skipped_note
 from twmr_sim.errors import BagError
 from twmr_sim.offline.metrics import compute_metrics
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
@@ -47,7 +48,8 @@ def topic_name(namespace: str, name: str) -> str:
 
 def odometry_values(msg: Any) -> Tuple[int, Values]:
     """The stamp [ns] and (x [m], y [m], φ [rad], v [m/s], ω [rad/s]) of a nav_msgs/Odometry."""
-    from twmr_control.ros.conversions import read_odometry  # rclpy message helpers
+    # A pure message -> numbers conversion: rosbags' objects have rclpy's field names.
+    from twmr_control.ros.conversions import read_odometry
     t_ns, x, y, phi, v, omega = read_odometry(msg)
     return t_ns, (x, y, phi, v, omega)
 
@@ -55,8 +57,8 @@ def odometry_values(msg: Any) -> Tuple[int, Values]:
 def state_row(msg: Any) -> Dict[str, float]:
     """A ``~/state`` message as ``{field: value}``, the fields named by its layout label."""
     dims = msg.layout.dim
-    fields = dims[0].label.split(',') if dims else []
-    return dict(zip(fields, msg.data))
+    fields = dims[0].label.split(',') if len(dims) else []
+    return dict(zip(fields, map(float, msg.data)))  # floats, not numpy's float64
 
 
 def state_stamp_ns(row: Dict[str, float]) -> int:
@@ -104,6 +106,7 @@ class RunData:
         timeseries: One row of ``TIMESERIES_COLUMNS`` per step (SI units); S is NaN without
             ``~/state``.
         has_surfaces: Whether the bag held ``~/state`` (S).
+        skipped_records: The damaged records of the bag that were skipped.
 
     Raises:
         BagError: The bag cannot be read, lacks a topic, or has fewer than two steps where
@@ -142,19 +145,22 @@ class RunData:
                 if 'tau_r' in row:
                     commanded[t_ns] = (row['tau_r'], row['tau_l'])
             elif len(msg.data) == 2:
-                loose.append((message.log_time_ns, (msg.data[0], msg.data[1])))
+                loose.append((message.log_time_ns, (float(msg.data[0]), float(msg.data[1]))))
         if not commanded:
             commanded = torques_by_receive_time(sorted(poses), loose)
         stamps = sorted(set(poses) & set(references) & set(commanded))
         if len(stamps) < 2:
+            damage = skipped_note(reader.skipped_records)
             raise BagError(f'{self.source}: expected at least two steps where {truth}, '
-                           f'reference and wheel_torques line up by stamp, got {len(stamps)}')
+                           f'reference and wheel_torques line up by stamp, got {len(stamps)}'
+                           + (f' ({damage})' if damage else ''))
         nan = (math.nan, math.nan)
         self.timeseries = np.array(
             [timeseries_row(t_ns * 1e-9, poses[t_ns], references[t_ns],
                             surfaces.get(t_ns, nan), commanded[t_ns]) for t_ns in stamps],
             dtype=float)
         self.has_surfaces = bool(surfaces)
+        self.skipped_records = reader.skipped_records
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""

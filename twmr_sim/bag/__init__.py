@@ -1,11 +1,15 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""rosbag2-format (MCAP storage) bags without rosbag2: reader, writer, recorder, player.
+"""rosbag2 bags (MCAP or sqlite3 storage) and ROS 1 bags without rosbag2: read, write, play.
 
 Modules:
-    reader: ``BagReader``: a bag directory or lone ``.mcap`` file, messages in time order.
-    mcap_reader: one ``.mcap`` file read through its summary, or recovered after a cut.
-    message_types: type names normalised, the installed Python message classes.
+    reader: ``BagReader``: a bag directory or lone file, messages in time order.
+    storage: what each storage file reader gives ``BagReader`` (``BagMessage``, skipped records).
+    mcap_reader: one ``.mcap`` file read through its summary, or scanned and recovered.
+    mcap_records: MCAP records decoded with every length checked.
+    sqlite3_reader: one ``.db3`` file, read through rosbags.
+    ros1_reader: one ROS 1 ``.bag`` file, read through rosbags, messages converted to CDR.
+    message_types: type names, deserialisation through rosbags' type store, installed classes.
     writer: ``BagWriter`` and ``WriterOptions``: write a bag (metadata version 9, MCAP).
     mcap_writer: one ``.mcap`` file being written, its chunks flushed by size and age.
     metadata: a bag directory's ``metadata.yaml``, loaded or written whole.

@@ -1,104 +1,86 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""One ``.mcap`` file opened for reading, indexed by its summary or recovered (no rclpy).
+"""One ``.mcap`` file opened for reading: indexed by its summary, or scanned (no rclpy).
 
-A file without a valid footer and summary (cut by a crash, a SIGKILL or a full disk) is
-scanned record by record: every complete record before the cut is used, and of an
-uncompressed chunk that the cut runs through, every message that ends before the cut.
+Every length and offset taken from the file is checked against the file, or against the
+record that holds it, before it is used (``mcap_records``). A file without a valid footer and
+summary (cut by a crash, a SIGKILL or a full disk) is scanned record by record; of an
+uncompressed chunk that the cut runs through, every message that ends before the cut is kept.
+A record that cannot be decoded (a chunk whose checksum or compression is wrong, a record
+whose fields overrun it) is skipped and listed in ``skipped``; reading goes on after it.
 """
 from __future__ import annotations
 
-import io
+import heapq
+from itertools import count
 from pathlib import Path
 import struct
-from typing import Any, BinaryIO, Iterator, Mapping, NamedTuple, Optional
+from typing import BinaryIO, Iterator, NamedTuple, Optional, Union
+import zlib
 
-from mcap.data_stream import ReadDataStream
-from mcap.exceptions import EndOfFile, McapError
-from mcap.opcode import Opcode
-from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
 
+from twmr_sim.bag import mcap_records as rec
+from twmr_sim.bag.mcap_records import Fields, MCAP_MAGIC, RecordError
 from twmr_sim.bag.message_types import normalize_type_name
+from twmr_sim.bag.qos import parse_offered_qos
+from twmr_sim.bag.storage import BagMessage, ChannelInfo, NO_DEFINITION, SkippedRecord
 from twmr_sim.errors import BagError
 
 __all__ = ['MCAP_MAGIC', 'BagMessage', 'McapFileReader']
 
-MCAP_MAGIC = b'\x89MCAP0\r\n'
-_OP_FOOTER = 0x02
-_OP_CHUNK = 0x06
-_RECORD_HEADER = struct.Struct('<BQ')
-# Chunk record body: message start and end time, uncompressed size, uncompressed CRC.
-_CHUNK_FIXED = struct.Struct('<QQQI')
-# Errors a damaged record can raise inside the mcap library while it is being decoded.
-_DECODE_ERRORS = (McapError, struct.error, ValueError, EOFError, LookupError, OSError)
+_TAIL = rec.FOOTER_RECORD.size + len(MCAP_MAGIC)  # footer record and closing magic
+_DEFINITION_FORMATS = {'ros2msg': MessageDefinitionFormat.MSG,
+                       'ros2idl': MessageDefinitionFormat.IDL}
+Scanned = tuple[int, int, bytes]  # log time [ns], channel id, data
 
 
-class BagMessage(NamedTuple):
-    """One recorded message.
-
-    Attributes:
-        topic: Topic name as recorded (``/odom``; rosbag2 may store names without ``/``).
-        type: Message type, ``pkg/msg/Type``.
-        log_time_ns: Receive (log) time [ns]: system time since the epoch, or simulation time
-            where the recorder ran on ``use_sim_time``.
-        data: Serialized message, CDR with its 4-byte encapsulation header.
-    """
-
-    topic: str
-    type: str
-    log_time_ns: int
-    data: bytes
-
-
-class _Window(io.RawIOBase):
-    """Read-only view of bytes ``[start, end)`` of an open file."""
-
-    def __init__(self, stream: BinaryIO, start: int, end: int) -> None:
-        super().__init__()
-        self._stream = stream
-        self._position = start
-        self._end = end
-
-    def readable(self) -> bool:
-        return True
-
-    def readinto(self, buffer: Any) -> int:
-        count = min(len(buffer), self._end - self._position)
-        if count <= 0:
-            return 0
-        self._stream.seek(self._position)
-        data = self._stream.read(count)
-        buffer[:len(data)] = data
-        self._position += len(data)
-        return len(data)
-
-
-class _ChannelInfo(NamedTuple):
-    topic: str
-    type: str
-    encoding: str
-    metadata: Mapping[str, str]
+class _ChunkIndex(NamedTuple):
+    start_ns: int
+    end_ns: int
+    offset: int
+    length: int
+    channel_ids: frozenset[int]
 
 
 class McapFileReader:
-    """One ``.mcap`` file: channels, message counts and time range, indexed or recovered."""
+    """One ``.mcap`` file: channels, message counts and time range, indexed or recovered.
+
+    Args:
+        path: The file.
+
+    Attributes:
+        truncated: The file was read by recovery: its footer or summary is missing or
+            damaged (a file whose footer says it has no summary is complete).
+        skipped: Records skipped as damaged; reading messages of an indexed file can add
+            the chunks found damaged on the way (each once).
+
+    Raises:
+        BagError: The file cannot be opened, is empty, is not MCAP, or a channel's offered
+            QoS cannot be read.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self.channels: dict[int, _ChannelInfo] = {}
+        self.channels: dict[int, ChannelInfo] = {}
         self.counts: dict[int, int] = {}
         self.start_ns = 0
         self.end_ns = 0
         self.truncated = False
-        self._scanned: Optional[list[tuple[int, int, bytes]]] = None
+        self.skipped: list[SkippedRecord] = []
+        self._schemas: dict[int, tuple[str, MessageDefinition]] = {}
+        self._chunks: list[_ChunkIndex] = []
+        self._scanned: Optional[list[Scanned]] = None
+        self._damaged_chunks: set[int] = set()
         self._load()
 
     @property
     def message_count(self) -> int:
         """Readable messages in the file."""
         return sum(self.counts.values())
+
+    def _skip(self, offset: Optional[int], reason: str) -> None:
+        self.skipped.append(SkippedRecord(self.path, offset, reason))
 
     def _load(self) -> None:
         try:
@@ -111,82 +93,207 @@ class McapFileReader:
                 raise BagError(f'{self.path}: file is empty (0 bytes)')
             if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
                 raise BagError(f'{self.path}: not an MCAP file (bad magic bytes)')
-            summary = None
-            try:
-                stream.seek(0)
-                summary = make_reader(stream).get_summary()
-            except _DECODE_ERRORS:
-                summary = None
-            if summary is not None and summary.statistics is not None \
-                    and summary.chunk_indexes:
-                self._from_summary(summary)
-            else:
-                self._scan(stream, size)
-
-    def _from_summary(self, summary: Any) -> None:
-        schemas: Mapping[int, Schema] = summary.schemas
-        for channel_id, channel in summary.channels.items():
-            self.channels[channel_id] = self._channel_info(channel, schemas)
-        statistics = summary.statistics
-        self.counts = {cid: int(n) for cid, n in statistics.channel_message_counts.items()}
-        if self.message_count:
-            self.start_ns = int(statistics.message_start_time)
-            self.end_ns = int(statistics.message_end_time)
+            footer = self._footer(stream, size)
+            # No footer: cut short. A footer saying "no summary" is a complete file, and so is
+            # one whose summary has no chunk index (no message, or messages outside chunks).
+            self.truncated = footer is None
+            if footer is not None and footer[0]:
+                try:
+                    if self._read_summary(stream, footer[0], size - _TAIL, footer[1]):
+                        return
+                except RecordError as damage:
+                    self._skip(footer[0], f'summary unreadable ({damage.args[0]}); the file '
+                                          'was scanned instead')
+                    self.truncated = True
+                self.channels, self.counts, self._schemas, self._chunks = {}, {}, {}, []
+            self._scan(stream, size)
 
     @staticmethod
-    def _channel_info(channel: Channel, schemas: Mapping[int, Schema]) -> _ChannelInfo:
-        schema = schemas.get(channel.schema_id)
-        type_name = normalize_type_name(schema.name) if schema is not None else ''
-        return _ChannelInfo(channel.topic, type_name, channel.message_encoding,
-                            dict(channel.metadata))
+    def _footer(stream: BinaryIO, size: int) -> Optional[tuple[int, bytes]]:
+        """``(summary start, the footer record)`` of a file that ends in one, else ``None``."""
+        if size < len(MCAP_MAGIC) + _TAIL:
+            return None
+        stream.seek(size - _TAIL)
+        tail = stream.read(_TAIL)
+        opcode, length, summary_start, _, _ = rec.FOOTER_RECORD.unpack_from(tail)
+        if tail[-len(MCAP_MAGIC):] != MCAP_MAGIC or opcode != rec.FOOTER or length != 20:
+            return None
+        return summary_start, tail[:rec.FOOTER_RECORD.size]
 
-    def _complete_records_end(self, stream: BinaryIO, size: int) -> tuple[int, bool]:
-        """Find the end of the last complete top-level record before any footer.
+    def _schema(self, body: memoryview) -> None:
+        fields = Fields(body)
+        schema_id = fields.number(rec.U16, 'schema id')
+        name = normalize_type_name(fields.string('schema name'))
+        encoding = fields.string('schema encoding')
+        data = bytes(fields.raw(fields.number(rec.U32, 'schema data'), 'schema data'))
+        definition = NO_DEFINITION
+        if encoding in _DEFINITION_FORMATS:
+            try:
+                definition = MessageDefinition(_DEFINITION_FORMATS[encoding], data.decode())
+            except UnicodeDecodeError:
+                raise RecordError('schema data is not UTF-8 text') from None
+        self._schemas[schema_id] = (name, definition)
+
+    def _channel(self, body: memoryview) -> None:
+        fields = Fields(body)
+        channel_id = fields.number(rec.U16, 'channel id')
+        schema_id = fields.number(rec.U16, 'channel schema id')
+        topic = fields.string('channel topic')
+        encoding = fields.string('channel message encoding')
+        size = fields.number(rec.U32, 'channel metadata')
+        entries = Fields(body, fields.take(size, 'channel metadata'), fields.position)
+        metadata = {}
+        while entries.position < entries.end:
+            key = entries.string('channel metadata key')
+            metadata[key] = entries.string('channel metadata value')
+        type_name, definition = self._schemas.get(schema_id, ('', NO_DEFINITION))
+        self.channels[channel_id] = ChannelInfo(
+            topic, type_name, encoding or 'cdr',
+            parse_offered_qos(metadata.get('offered_qos_profiles'),
+                              f'{self.path}: topic {topic}'),
+            metadata.get('topic_type_hash', ''), definition)
+
+    def _meta_record(self, opcode: int, body: memoryview) -> None:
+        """Read a schema or channel record; other records hold no metadata."""
+        if opcode == rec.SCHEMA:
+            self._schema(body)
+        elif opcode == rec.CHANNEL:
+            self._channel(body)
+
+    def _read_summary(self, stream: BinaryIO, start: int, footer_at: int,
+                      footer: bytes) -> bool:
+        """Channels, counts and chunk indexes from the summary section ``[start, footer_at)``.
 
         Returns:
-            ``(offset, footer_seen)``.
+            Whether the summary indexes the file (it has statistics and chunk indexes).
+
+        Raises:
+            RecordError: The summary is outside the file, fails its CRC, or one of its
+                records cannot be read.
         """
-        position = len(MCAP_MAGIC)
-        while position + _RECORD_HEADER.size <= size:
-            stream.seek(position)
-            opcode, length = _RECORD_HEADER.unpack(stream.read(_RECORD_HEADER.size))
-            end = position + _RECORD_HEADER.size + length
-            if end > size:
-                return position, False
-            if opcode == _OP_FOOTER:
-                return position, True
-            position = end
-        return position, False
+        data_start = len(MCAP_MAGIC)
+        if not data_start <= start <= footer_at:
+            raise RecordError(f'summary offset {start} outside the data ({data_start} to '
+                              f'{footer_at})')
+        stream.seek(start)
+        section = stream.read(footer_at - start)
+        crc = int(rec.U32.unpack_from(footer, rec.FOOTER_RECORD.size - 4)[0])
+        if crc and zlib.crc32(footer[:-4], zlib.crc32(section)) != crc:
+            raise RecordError('summary checksum mismatch')
+        statistics: Optional[tuple[int, int, dict[int, int]]] = None
+        channels = []
+        for opcode, _, body in rec.records(section, 'summary'):
+            if opcode == rec.STATISTICS:
+                fields = Fields(body)
+                message_count = fields.number(rec.U64, 'statistics message count')
+                fields.take(18, 'statistics counts')
+                first = fields.number(rec.U64, 'statistics start time')
+                last = fields.number(rec.U64, 'statistics end time')
+                statistics = (first, last, fields.id_map('statistics channel counts'))
+                if message_count and first > last:
+                    raise RecordError(f'statistics: start time {first} after end time {last}')
+            elif opcode == rec.CHUNK_INDEX:
+                self._chunks.append(self._chunk_index(body, data_start, start))
+            elif opcode == rec.CHANNEL:
+                channels.append(body)  # after every schema, whatever the order
+            else:
+                self._meta_record(opcode, body)
+        for body in channels:
+            self._channel(body)
+        if statistics is None or not self._chunks:
+            return False
+        first, last, counts = statistics
+        self.counts = {cid: n for cid, n in counts.items() if cid in self.channels}
+        if self.message_count:
+            self.start_ns, self.end_ns = first, last
+        return True
+
+    @staticmethod
+    def _chunk_index(body: memoryview, data_start: int, data_end: int) -> _ChunkIndex:
+        fields = Fields(body)
+        first = fields.number(rec.U64, 'chunk index start time')
+        last = fields.number(rec.U64, 'chunk index end time')
+        offset = fields.number(rec.U64, 'chunk index offset')
+        length = fields.number(rec.U64, 'chunk index length')
+        channel_ids = frozenset(fields.id_map('chunk index message index offsets'))
+        if not data_start <= offset <= data_end - rec.RECORD.size \
+                or not rec.RECORD.size <= length <= data_end - offset:
+            raise RecordError(f'chunk index: a chunk of {length} bytes at {offset} outside '
+                              f'the data ({data_start} to {data_end})')
+        return _ChunkIndex(first, last, offset, length, channel_ids)
+
+    def _records_of_chunk(self, body: memoryview, messages: list[Scanned]) -> None:
+        for opcode, _, inner in rec.records(rec.chunk_records(body), 'chunk'):
+            if opcode == rec.MESSAGE:
+                channel_id, log_time, data = rec.message_record(inner)
+                messages.append((log_time, channel_id, data))
+            else:
+                self._meta_record(opcode, inner)
 
     def _scan(self, stream: BinaryIO, size: int) -> None:
-        end, footer_seen = self._complete_records_end(stream, size)
-        self.truncated = not footer_seen
-        schemas: dict[int, Schema] = {}
-        messages: list[tuple[int, int, bytes]] = []
-        reader = StreamReader(_Window(stream, len(MCAP_MAGIC), end), skip_magic=True,
-                              record_size_limit=None)
+        """Read the data section record by record, up to the data end, the footer or a cut."""
+        messages: list[Scanned] = []
+        position = len(MCAP_MAGIC)
+        while position < size:
+            stream.seek(position)
+            head = stream.read(rec.RECORD.size)
+            if len(head) < rec.RECORD.size:
+                self._skip(position, 'record header cut by the end of the file')
+                break
+            opcode, length = rec.RECORD.unpack(head)
+            if opcode in (rec.FOOTER, rec.DATA_END):
+                break
+            if opcode == 0:
+                self._skip(position, 'invalid record opcode 0x00: the rest of the file '
+                                     'cannot be read')
+                break
+            body_start = position + rec.RECORD.size
+            if length > size - body_start:
+                self._cut_record(stream, opcode, position, size, messages)
+                break
+            body = memoryview(stream.read(length))
+            try:
+                if opcode == rec.MESSAGE:
+                    channel_id, log_time, data = rec.message_record(body)
+                    messages.append((log_time, channel_id, data))
+                elif opcode == rec.CHUNK:
+                    self._records_of_chunk(body, messages)
+                else:
+                    self._meta_record(opcode, body)
+            except RecordError as damage:
+                self._skip(position, damage.args[0])
+            position = body_start + length
+        self._keep_scanned(messages)
+
+    def _cut_record(self, stream: BinaryIO, opcode: int, position: int, size: int,
+                    messages: list[Scanned]) -> None:
+        """Recover the complete records of an uncompressed chunk that the file's end cuts."""
+        stream.seek(position + rec.RECORD.size)
+        fields = Fields(stream.read(size - position - rec.RECORD.size))
         try:
-            for record in reader.records:
-                if isinstance(record, Message):
-                    messages.append((record.log_time, record.channel_id, bytes(record.data)))
-                elif isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    self.channels[record.id] = self._channel_info(record, schemas)
-        except EndOfFile:
-            if end < size:  # the cut runs through the record at ``end``
-                for record in self._cut_chunk_records(stream, end, size):
-                    if isinstance(record, Message):
-                        messages.append((record.log_time, record.channel_id,
-                                         bytes(record.data)))
-                    elif isinstance(record, Schema):
-                        schemas[record.id] = record
-                    elif isinstance(record, Channel):
-                        self.channels[record.id] = self._channel_info(record, schemas)
-        except _DECODE_ERRORS:
-            # A damaged record: keep what came before it, as for a cut file.
-            self.truncated = True
-        messages = [m for m in messages if m[1] in self.channels]
+            if opcode != rec.CHUNK:
+                raise RecordError('record cut by the end of the file')
+            fields.take(28, 'chunk header')
+            compression = fields.string('chunk compression')
+            fields.take(8, 'chunk data length')
+            if compression:
+                raise RecordError(f'{compression} chunk cut by the end of the file')
+            for inner, _, body in rec.records(fields.data[fields.position:], 'cut chunk'):
+                if inner == rec.MESSAGE:
+                    channel_id, log_time, data = rec.message_record(body)
+                    messages.append((log_time, channel_id, data))
+                else:
+                    self._meta_record(inner, body)
+        except RecordError as damage:
+            self._skip(position, damage.args[0])
+
+    def _keep_scanned(self, messages: list[Scanned]) -> None:
+        unknown = sorted({m[1] for m in messages if m[1] not in self.channels})
+        if unknown:
+            lost = sum(1 for m in messages if m[1] not in self.channels)
+            self._skip(None, f'{lost} message(s) on channel id(s) {unknown}, which no '
+                             'channel record defines')
+            messages = [m for m in messages if m[1] in self.channels]
         if any(messages[i][0] > messages[i + 1][0] for i in range(len(messages) - 1)):
             messages.sort(key=lambda m: m[0])
         self._scanned = messages
@@ -196,49 +303,37 @@ class McapFileReader:
             self.start_ns = messages[0][0]
             self.end_ns = messages[-1][0]
 
-    @staticmethod
-    def _cut_chunk_records(stream: BinaryIO, position: int, size: int) -> list[Any]:
-        """Complete records inside an uncompressed chunk that the end of the file cuts.
-
-        Message-level recovery: a compressed chunk cut short cannot be decoded, so it gives
-        nothing; an uncompressed one (as this project writes them) gives every record that
-        ends before the cut.
-        """
-        stream.seek(position)
-        cut = stream.read(size - position)
-        if len(cut) < _RECORD_HEADER.size or cut[0] != _OP_CHUNK:
-            return []
-        offset = _RECORD_HEADER.size + _CHUNK_FIXED.size
-        if len(cut) < offset + 4:
-            return []
-        (name_length,) = struct.unpack_from('<I', cut, offset)
-        offset += 4
-        compression = cut[offset:offset + name_length]
-        offset += name_length + 8  # the compression name, then the records' length
-        if compression != b'' or len(cut) < offset:
-            return []
-        records: list[Any] = []
-        while offset + _RECORD_HEADER.size <= len(cut):
-            opcode, length = _RECORD_HEADER.unpack_from(cut, offset)
-            body_start = offset + _RECORD_HEADER.size
-            if body_start + length > len(cut):
-                break
-            body = ReadDataStream(io.BytesIO(cut[body_start:body_start + length]))
-            try:
-                if opcode == Opcode.MESSAGE:
-                    records.append(Message.read(body, length))
-                elif opcode == Opcode.SCHEMA:
-                    records.append(Schema.read(body))
-                elif opcode == Opcode.CHANNEL:
-                    records.append(Channel.read(body))
-            except _DECODE_ERRORS:
-                break
-            offset = body_start + length
-        return records
+    def _chunk_messages(self, stream: BinaryIO, chunk: _ChunkIndex) -> list[Scanned]:
+        """The messages of an indexed chunk, in file order; those before a damage are kept."""
+        found: list[Scanned] = []
+        try:
+            stream.seek(chunk.offset)
+            record = memoryview(stream.read(chunk.length))
+            opcode, length = rec.RECORD.unpack_from(record)
+            if opcode != rec.CHUNK or length != chunk.length - rec.RECORD.size:
+                raise RecordError('the chunk index points to no chunk of its length')
+            for inner, _, body in rec.records(rec.chunk_records(record[rec.RECORD.size:]),
+                                              'chunk'):
+                if inner == rec.MESSAGE:
+                    channel_id, log_time, data = rec.message_record(body)
+                    found.append((log_time, channel_id, data))
+        except (RecordError, struct.error) as damage:
+            if chunk.offset not in self._damaged_chunks:
+                self._damaged_chunks.add(chunk.offset)
+                self._skip(chunk.offset, str(damage.args[0]))
+        return found
 
     def messages(self, topics: Optional[set[str]], start_ns: Optional[int]
                  ) -> Iterator[BagMessage]:
-        """Messages of this file in log time order, optionally filtered."""
+        """Messages of this file in log time order, of ``topics`` (``None``: all).
+
+        Args:
+            topics: Topic names as recorded; ``None``: every topic.
+            start_ns: Only messages logged at or after this time [ns].
+
+        Raises:
+            BagError: The file can no longer be opened.
+        """
         wanted = {cid for cid, ch in self.channels.items()
                   if topics is None or ch.topic in topics}
         if self._scanned is not None:
@@ -249,17 +344,29 @@ class McapFileReader:
             return
         if not wanted:
             return
-        names = sorted({self.channels[cid].topic for cid in wanted})
+        # The mcap library's order: log time, then chunk offset, then place in the chunk. A
+        # chunk goes into the queue at its start time and is read when it comes out.
+        order = count()
+        Entry = tuple[int, int, int, int, Union[_ChunkIndex, tuple[int, bytes]]]
+        queue: list[Entry] = [
+            (chunk.start_ns, chunk.offset, -1, next(order), chunk) for chunk in self._chunks
+            if (start_ns is None or chunk.end_ns >= start_ns)
+            and (not chunk.channel_ids or chunk.channel_ids & wanted)]
+        heapq.heapify(queue)
         try:
-            with self.path.open('rb') as stream:
-                reader = make_reader(stream)
-                for _, record_channel, message in reader.iter_messages(
-                        topics=names, log_time_order=True, starting_at=start_ns):
-                    found = self.channels.get(record_channel.id)
-                    if found is None:
-                        continue
-                    data = message.data
-                    yield BagMessage(found.topic, found.type, message.log_time,
-                                     data if isinstance(data, bytes) else bytes(data))
-        except _DECODE_ERRORS as exc:
-            raise BagError(f'{self.path}: damaged MCAP data ({exc})') from None
+            stream = self.path.open('rb')
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot be opened ({exc.strerror})') from None
+        with stream:
+            while queue:
+                log_time, offset, _, _, item = heapq.heappop(queue)
+                if isinstance(item, _ChunkIndex):
+                    for index, (time_ns, channel_id, data) in enumerate(
+                            self._chunk_messages(stream, item)):
+                        if channel_id in wanted and (start_ns is None or time_ns >= start_ns):
+                            heapq.heappush(queue, (time_ns, offset, index, next(order),
+                                                   (channel_id, data)))
+                    continue
+                channel_id, data = item
+                info = self.channels[channel_id]
+                yield BagMessage(info.topic, info.type, log_time, data)

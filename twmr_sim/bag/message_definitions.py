@@ -14,7 +14,7 @@ import sys
 import threading
 from typing import Any, Optional
 
-__all__ = ['message_definition']
+__all__ = ['message_definition', 'register_installed']
 
 _PRIMITIVES = frozenset({
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -70,8 +70,19 @@ def _msg_dependencies(text: str, package: str) -> set[str]:
     return found
 
 
-def _register_from_share(store: Any, type_name: str) -> bool:
-    """Register ``type_name`` and what it uses from installed ``.msg`` files."""
+def register_installed(store: Any, type_name: str) -> bool:
+    """Register ``type_name`` and what it uses from installed ``.msg`` files.
+
+    Args:
+        store: A rosbags ``Typestore``.
+        type_name: ``pkg/msg/Type``.
+
+    Returns:
+        Whether every ``.msg`` file needed was found (and registered).
+
+    Raises:
+        TypesysError: A ``.msg`` file cannot be parsed or clashes with a registered type.
+    """
     from rosbags.typesys import get_types_from_msg
 
     todo, texts = [type_name], {}
@@ -106,7 +117,7 @@ def message_definition(type_name: str) -> tuple[str, str]:
         store = _get_typestore()
         if type_name not in store.fielddefs:
             try:
-                if not _register_from_share(store, type_name):
+                if not register_installed(store, type_name):
                     return '', ''
             except (TypesysError, OSError, ValueError, KeyError):
                 return '', ''

@@ -20,7 +20,7 @@ from twmr_control.core.errors import ParameterError
 from twmr_control.core.schema import Param, Schema
 from twmr_control.core.time import NS_PER_S
 from twmr_control.core.validation import finite_float, integer
-from twmr_sim.bag.reader import BagMessage
+from twmr_sim.bag.reader import BagMessage, BagReader
 
 __all__ = [
     'NODE_NAME',
@@ -32,6 +32,7 @@ __all__ = [
     'parse_remaps',
     'playback_origin',
     'playback_qos',
+    'playback_start',
     'schedule',
 ]
 
@@ -168,6 +169,30 @@ def playback_origin(first_message_ns: int, bag_start_ns: int, start_offset_s: fl
     if start_offset_s > 0.0:
         return bag_start_ns + int(round(start_offset_s * NS_PER_S))
     return first_message_ns
+
+
+def playback_start(reader: BagReader, topics: Sequence[str], options: PlayOptions
+                   ) -> Optional[tuple['Timeline', Optional[int]]]:
+    """The timeline of a pass through ``topics`` and the bag time to read from.
+
+    Args:
+        reader: The bag.
+        topics: The bag topics played.
+        options: ``start_offset`` and ``rate`` count.
+
+    Returns:
+        ``(timeline, start [ns] or None: from the first message)``; ``None`` when no
+        message of ``topics`` plays.
+    """
+    if options.start_offset > 0.0:
+        origin = playback_origin(0, reader.start_time_ns, options.start_offset)
+        return Timeline(origin, options.rate), origin
+    stream = reader.messages(topics)
+    first = next(stream, None)
+    getattr(stream, 'close', lambda: None)()
+    if first is None:
+        return None
+    return Timeline(first.log_time_ns, options.rate), None
 
 
 class Timeline(NamedTuple):

@@ -34,12 +34,11 @@ from twmr_control.ros.node import declare_schema, run_node, StopFlag
 from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.player import (
     NODE_NAME,
-    playback_origin,
     playback_qos,
+    playback_start,
     PlayOptions,
     schedule,
     SCHEMA,
-    Timeline,
 )
 from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
@@ -237,17 +236,10 @@ class PlayerNode(Node):
         if not self._bag_publishers:
             return stats
         names = list(self._bag_publishers)
-        if self.options.start_offset > 0.0:
-            origin = playback_origin(0, self.reader.start_time_ns, self.options.start_offset)
-            start_ns: Optional[int] = origin
-        else:
-            stream = self.reader.messages(names)
-            first = next(stream, None)
-            getattr(stream, 'close', lambda: None)()
-            if first is None:
-                return stats
-            origin, start_ns = first.log_time_ns, None
-        timeline = Timeline(origin, self.options.rate)
+        start = playback_start(self.reader, names, self.options)
+        if start is None:
+            return stats
+        timeline, start_ns = start
         clock = self._clock_publisher
         clock_msg = Clock()
         begin = time.monotonic()

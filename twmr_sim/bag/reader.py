@@ -1,19 +1,26 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Read rosbag2 bags with MCAP storage, without rosbag2 and without rclpy.
+"""Read rosbag2 bags (MCAP or sqlite3 storage) and ROS 1 bags, without rosbag2 and rclpy.
 
 Accepted inputs:
-    * a rosbag2 bag directory with ``metadata.yaml`` (versions 1 to 9; the file list comes from
-      ``relative_file_paths`` or, where that is absent, from ``files``), split over any number
-      of ``.mcap`` files;
+    * a rosbag2 bag directory with ``metadata.yaml`` (versions 1 to 9, storage ``mcap`` or
+      ``sqlite3``; the file list comes from ``relative_file_paths`` or, where that is absent,
+      from ``files``), split over any number of files;
     * a bag directory without ``metadata.yaml`` (a recording that was killed before it could
-      write one): every ``*.mcap`` file in it, in split order;
-    * a lone ``.mcap`` file: topics, types, QoS and counts come from the MCAP channels,
-      schemas and summary.
+      write one): its ``*.mcap`` files, else its ``*.db3`` files, else its ROS 1 ``*.bag``
+      files, in split order;
+    * a lone ``.mcap``, ``.db3`` or ROS 1 ``.bag`` file: topics, types, QoS and counts come
+      from the file.
 
-A truncated ``.mcap`` file is read as far as it goes (``mcap_reader``) and listed in
-``BagReader.recovered_files``. Every failure raises ``twmr_sim.errors.BagError`` with a
-one-line message that names the file and says what is missing or wrong.
+MCAP files are read by ``mcap_reader``, sqlite3 files and ROS 1 bags through rosbags
+(``sqlite3_reader``, ``ros1_reader``; a ROS 1 bag's messages come as CDR). Messages
+deserialise through rosbags' type store (``message_types``).
+
+A truncated ``.mcap`` file is read as far as it goes and listed in
+``BagReader.recovered_files``; records that cannot be decoded (and messages that do not
+deserialise) are skipped and listed in ``BagReader.skipped_records``. Every failure raises
+``twmr_sim.errors.BagError`` with a one-line message that names the file and says what is
+missing or wrong.
 """
 from __future__ import annotations
 
@@ -26,15 +33,20 @@ from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Optional
 
 from rosbags.interfaces import Qos
 
-from twmr_sim.bag.mcap_reader import BagMessage, McapFileReader
-from twmr_sim.bag.message_types import deserialize, normalize_type_name
+from twmr_sim.bag.mcap_reader import McapFileReader
+from twmr_sim.bag.message_types import MessageDataError, MessageTypes, normalize_type_name
 from twmr_sim.bag.metadata import load_metadata, METADATA_FILE
 from twmr_sim.bag.qos import parse_offered_qos
+from twmr_sim.bag.ros1_reader import Ros1FileReader
+from twmr_sim.bag.sqlite3_reader import Sqlite3FileReader
+from twmr_sim.bag.storage import BagMessage, SkippedRecord, StorageFile
 from twmr_sim.errors import BagError
 
-__all__ = ['BagMessage', 'BagReader', 'TopicInfo']
+__all__ = ['STORAGES', 'BagMessage', 'BagReader', 'SkippedRecord', 'TopicInfo']
 
 _MAX_METADATA_VERSION = 9
+#: Storage by file suffix: what a bag directory or a lone file can hold.
+STORAGES = {'.mcap': 'mcap', '.db3': 'sqlite3', '.bag': 'ros1'}
 
 
 @dataclass(frozen=True)
@@ -44,7 +56,7 @@ class TopicInfo:
     Attributes:
         name: Topic name as recorded.
         type: Message type, ``pkg/msg/Type``.
-        serialization_format: ``cdr`` for every bag this project reads.
+        serialization_format: ``cdr`` (``ros1`` for a ROS 1 bag, read as CDR).
         message_count: Messages readable in the bag's files (after recovery, if any).
         offered_qos: QoS profiles offered by the recorded publishers (empty: unknown).
         type_description_hash: ``RIHS01_…`` or ``''`` where the bag does not say.
@@ -56,8 +68,6 @@ class TopicInfo:
     message_count: int
     offered_qos: tuple[Qos, ...]
     type_description_hash: str
-
-
 
 
 def _split_order(path: Path) -> list[Any]:
@@ -73,21 +83,28 @@ class _TopicRecord(NamedTuple):
     type_description_hash: str
 
 
+def _list(info: Mapping[str, Any], key: str) -> list[Any]:
+    value = info.get(key)
+    return value if isinstance(value, list) else []
+
+
 class BagReader:
-    """A rosbag2 bag (directory or lone ``.mcap`` file) opened for reading.
+    """A bag (directory or lone file; module docstring) opened for reading.
 
     Attributes:
         path: What was opened.
-        files: The ``.mcap`` files, in split order.
+        storage: ``mcap``, ``sqlite3`` or ``ros1``.
+        files: The storage files, in split order.
         metadata_version: ``metadata.yaml`` version, ``None`` without ``metadata.yaml``.
         topics: ``TopicInfo`` by topic name.
         message_count: Readable messages in all files.
         start_time_ns: Log time of the first message [ns].
         end_time_ns: Log time of the last message [ns].
-        recovered_files: Files that had no valid footer (read by recovery).
+        recovered_files: Files that had no valid footer or summary (read by recovery).
+        message_types: The bag's types (``deserialized`` uses them).
 
     Args:
-        path: Bag directory, its ``metadata.yaml``, or an ``.mcap`` file.
+        path: Bag directory, its ``metadata.yaml``, or an ``.mcap``, ``.db3`` or ``.bag`` file.
         allow_empty: Accept a bag without messages (else ``BagError``).
 
     Raises:
@@ -99,6 +116,9 @@ class BagReader:
     def __init__(self, path: 'str | os.PathLike[str]', *, allow_empty: bool = False) -> None:
         self.path = Path(path)
         self.metadata_version: Optional[int] = None
+        self.storage = 'mcap'
+        self._skipped: list[SkippedRecord] = []
+        self._skipped_seen: set[SkippedRecord] = set()
         metadata: dict[str, _TopicRecord] = {}
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag (file or directory does not exist)')
@@ -110,16 +130,18 @@ class BagReader:
                 file_names, metadata = self._read_metadata(metadata_file)
                 self.files = tuple(self._resolve_file(metadata_file, n) for n in file_names)
             else:
-                found = sorted(self.path.glob('*.mcap'), key=_split_order)
-                if not found:
-                    raise BagError(
-                        f'{self.path}: not a bag (no {METADATA_FILE} and no .mcap file)')
-                self.files = tuple(found)
-        elif self.path.suffix == '.mcap':
+                self.files = self._found_files()
+        elif self.path.suffix in STORAGES:
+            self.storage = STORAGES[self.path.suffix]
             self.files = (self.path,)
         else:
-            raise BagError(f'{self.path}: not a bag (expected a bag directory or an .mcap file)')
-        self._sources = [McapFileReader(f) for f in self.files]
+            raise BagError(f'{self.path}: not a bag (expected a bag directory, or an .mcap, '
+                           '.db3 or ROS 1 .bag file)')
+        self.message_types = MessageTypes(ros1=self.storage == 'ros1')
+        self._sources = [self._open(f) for f in self.files]
+        for source in self._sources:
+            for channel in source.channels.values():
+                self.message_types.define(channel.type, channel.definition)
         self.recovered_files = tuple(s.path for s in self._sources if s.truncated)
         self.topics = self._merge_topics(metadata)
         self.message_count = sum(t.message_count for t in self.topics.values())
@@ -138,6 +160,11 @@ class BagReader:
         """Time from the first to the last message [ns]."""
         return self.end_time_ns - self.start_time_ns
 
+    @property
+    def skipped_records(self) -> tuple[SkippedRecord, ...]:
+        """Damaged records skipped so far: found on opening, and while reading messages."""
+        return tuple(r for s in self._sources for r in s.skipped) + tuple(self._skipped)
+
     def __enter__(self) -> 'BagReader':
         return self
 
@@ -145,8 +172,26 @@ class BagReader:
         return None
 
     def __repr__(self) -> str:
-        return (f'BagReader({str(self.path)!r}, files={len(self.files)}, '
-                f'topics={len(self.topics)}, messages={self.message_count})')
+        return (f'BagReader({str(self.path)!r}, storage={self.storage}, '
+                f'files={len(self.files)}, topics={len(self.topics)}, '
+                f'messages={self.message_count})')
+
+    def _found_files(self) -> tuple[Path, ...]:
+        """A directory's storage files without ``metadata.yaml``: one storage, split order."""
+        for suffix, storage in STORAGES.items():
+            found = sorted(self.path.glob(f'*{suffix}'), key=_split_order)
+            if found:
+                self.storage = storage
+                return tuple(found)
+        raise BagError(f'{self.path}: not a bag (no {METADATA_FILE} and no .mcap, .db3 or '
+                       '.bag file)')
+
+    def _open(self, path: Path) -> StorageFile:
+        if self.storage == 'sqlite3':
+            return Sqlite3FileReader(path)
+        if self.storage == 'ros1':
+            return Ros1FileReader(path, self.message_types)
+        return McapFileReader(path)
 
     def _read_metadata(self, metadata_file: Path
                        ) -> tuple[list[str], dict[str, _TopicRecord]]:
@@ -158,20 +203,21 @@ class BagReader:
                            f'(expected 1 to {_MAX_METADATA_VERSION})')
         self.metadata_version = version
         storage = info.get('storage_identifier', 'mcap') or 'mcap'
-        if storage != 'mcap':
+        if storage not in ('mcap', 'sqlite3'):
             raise BagError(f'{metadata_file}: storage {storage!r} is not supported '
-                           '(only mcap)')
+                           '(expected mcap or sqlite3)')
+        self.storage = storage
         compression = info.get('compression_format') or ''
         if compression:
             raise BagError(f'{metadata_file}: compressed bags ({compression}, mode '
                            f'{info.get("compression_mode") or "?"}) are not supported')
-        names = info.get('relative_file_paths') or [
-            f.get('path') for f in (info.get('files') or []) if isinstance(f, Mapping)]
+        names = _list(info, 'relative_file_paths') or [
+            f.get('path') for f in _list(info, 'files') if isinstance(f, Mapping)]
         if not names or not all(isinstance(n, str) and n for n in names):
             raise BagError(f'{metadata_file}: lists no storage file '
                            '(relative_file_paths and files are empty)')
         topics: dict[str, _TopicRecord] = {}
-        for entry in info.get('topics_with_message_count') or []:
+        for entry in _list(info, 'topics_with_message_count'):
             topic = entry.get('topic_metadata') if isinstance(entry, Mapping) else None
             if not isinstance(topic, Mapping) or not topic.get('name') \
                     or not topic.get('type'):
@@ -205,10 +251,8 @@ class BagReader:
                     + source.counts.get(channel_id, 0)
                 if channel.topic not in from_files:
                     from_files[channel.topic] = _TopicRecord(
-                        channel.type, channel.encoding or 'cdr',
-                        parse_offered_qos(channel.metadata.get('offered_qos_profiles'),
-                                          f'{source.path}: topic {channel.topic}'),
-                        channel.metadata.get('topic_type_hash', ''))
+                        channel.type, channel.serialization_format, channel.offered_qos,
+                        channel.type_description_hash)
         topics: dict[str, TopicInfo] = {}
         for name in [*metadata, *[n for n in from_files if n not in metadata]]:
             meta = metadata.get(name)
@@ -253,14 +297,14 @@ class BagReader:
 
     def messages(self, topics: Optional[Iterable[str]] = None,
                  start_ns: Optional[int] = None) -> Iterator[BagMessage]:
-        """Iterate messages in log time order across all files.
+        """Iterate messages in log time order across all files (data as CDR).
 
         Args:
             topics: Only these topics (with or without leading ``/``); ``None``: all.
             start_ns: Only messages logged at or after this time [ns].
 
         Raises:
-            BagError: A requested topic is not in the bag; a file is damaged.
+            BagError: A requested topic is not in the bag; a file is damaged beyond reading.
         """
         wanted = None if topics is None else set(self.require_topics(topics))
         streams = [s.messages(wanted, start_ns) for s in self._sources if s.message_count]
@@ -270,11 +314,23 @@ class BagReader:
 
     def deserialized(self, topics: Optional[Iterable[str]] = None
                      ) -> Iterator[tuple[BagMessage, Any]]:
-        """Iterate ``(BagMessage, rclpy message)`` pairs in time order (imports rclpy).
+        """Iterate ``(BagMessage, message)`` pairs in time order; no rclpy.
+
+        The messages are rosbags objects with the ROS message's field names (arrays as
+        numpy arrays). One that does not deserialise is skipped and added to
+        ``skipped_records``.
 
         Raises:
-            MissingMessageTypeError: A selected topic's type is not installed.
+            MissingMessageTypeError: A selected topic's type is not known.
+            BagError: As ``messages``.
         """
         for message in self.messages(topics):
-            yield message, deserialize(message.data, message.type)
-
+            type_name = message.type or self.topics[message.topic].type
+            try:
+                yield message, self.message_types.deserialize(message.data, type_name)
+            except MessageDataError as exc:
+                skip = SkippedRecord(self.path, None, f'message on {message.topic} logged at '
+                                                      f'{message.log_time_ns} ns: {exc}')
+                if skip not in self._skipped_seen:  # once, however often it is read
+                    self._skipped_seen.add(skip)
+                    self._skipped.append(skip)
