@@ -82,8 +82,10 @@ def make_missing_listed_file(tmp_path):
 
 
 def make_bad_yaml(tmp_path):
+    """metadata.yaml that does not parse, over an MCAP file that is unusable too."""
     bag = write_bag(tmp_path / 'bad_yaml')
     (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: [unclosed\n')
+    cut(bag / 'bad_yaml_0.mcap', bag / 'bad_yaml_0.mcap', 200)
     return bag, 'not valid YAML'
 
 

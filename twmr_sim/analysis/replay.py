@@ -30,7 +30,6 @@ from twmr_sim.analysis.run_data import (
     Values,
 )
 from twmr_sim.bag.reader import BagReader
-from twmr_sim.bag.storage import skipped_note, SkippedRecord
 from twmr_sim.errors import BagError
 
 REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R used
@@ -52,14 +51,14 @@ class ReplayCheck(NamedTuple):
         mismatches: Of those, the ones not equal to the last bit.
         worst_nm: The largest |Δτ| of a wheel [N·m].
         first: (stamp [ns], replayed, recorded) of the first mismatch, or None.
-        skipped_records: The damaged records of the bag that were skipped.
+        warning: One line on what of the bag could not be read as recorded (``''``: all).
     """
 
     compared: int
     mismatches: int
     worst_nm: float
     first: Optional[Tuple[int, Torque, Torque]]
-    skipped_records: Tuple[SkippedRecord, ...] = ()
+    warning: str = ''
 
 
 def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str]
@@ -249,9 +248,9 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
             if first is None:
                 first = (t_ns, replayed, recorded)
     if compared == 0:
-        damage = skipped_note(reader.skipped_records)
+        damage = reader.warning
         raise BagError(f'{bag_path(Path(run))}: expected recorded torques to compare with '
                        f'({STATE_TOPIC} with tau_r, tau_l, and a step where the integral is '
                        'known: the first or one after an odometry timeout, S = e_v), got none'
                        + (f' ({damage})' if damage else ''))
-    return ReplayCheck(compared, mismatches, worst, first, reader.skipped_records)
+    return ReplayCheck(compared, mismatches, worst, first, reader.warning)

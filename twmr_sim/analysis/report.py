@@ -6,11 +6,10 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Dict, List, Sequence, Tuple
+from typing import Any, Dict, List, Tuple
 
 from twmr_sim.analysis.figures import draw_figures
 from twmr_sim.analysis.run_data import RunData
-from twmr_sim.bag.storage import skipped_note, SkippedRecord
 from twmr_sim.offline.outputs import staged_output, write_metrics, write_timeseries
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS
 
@@ -43,22 +42,22 @@ def _cell(value: Any) -> str:
 
 
 def report_markdown(source: Path, metrics: Dict[str, Any],
-                    figures: List[Tuple[str, str]],
-                    skipped: Sequence[SkippedRecord] = ()) -> str:
+                    figures: List[Tuple[str, str]], warning: str = '') -> str:
     """The text of ``report.md``.
 
     Args:
         source: The bag reported on.
         metrics: Its metrics (``RunData.metrics``).
         figures: ``[(file name, caption), …]`` (``draw_figures``).
-        skipped: The bag's damaged records that were skipped (noted under the title).
+        warning: What of the bag could not be read as recorded (``RunData.warning``),
+            noted under the title.
 
     Returns:
         Markdown: the metrics table, then each figure under its caption.
     """
     lines = [f'# Run report: `{source}`', '']
-    if skipped:
-        lines += [f'The bag is damaged: {skipped_note(skipped)}.', '']
+    if warning:
+        lines += [f'**The bag is damaged:** {warning}.', '']
     lines += ['| metric | value |', '| --- | --- |']
     lines += [f'| {name} | {_cell(value)} |' for name, value in metrics.items()]
     lines += ['', 'Errors on the true state; steady-state figures after 10 s; torques as '
@@ -85,5 +84,5 @@ def write_report(data: RunData, out: Path, wall_s: float = math.nan) -> Dict[str
         write_metrics(staging / 'metrics.json', metrics)
         write_timeseries(staging / 'timeseries.csv', TIMESERIES_COLUMNS, data.timeseries)
         (staging / 'report.md').write_text(report_markdown(data.source, metrics, figures,
-                                                              data.skipped_records))
+                                                              data.warning))
     return metrics

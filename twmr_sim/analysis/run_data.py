@@ -18,7 +18,6 @@ import numpy as np
 
 from twmr_control.core.time import NS_PER_S
 from twmr_sim.bag.reader import BagReader
-from twmr_sim.bag.storage import skipped_note
 from twmr_sim.errors import BagError
 from twmr_sim.offline.metrics import compute_metrics
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS, timeseries_row
@@ -107,6 +106,7 @@ class RunData:
             ``~/state``.
         has_surfaces: Whether the bag held ``~/state`` (S).
         skipped_records: The damaged records of the bag that were skipped.
+        warning: One line on what of the bag could not be read as recorded (``''``: all).
 
     Raises:
         BagError: The bag cannot be read, lacks a topic, or has fewer than two steps where
@@ -150,7 +150,7 @@ class RunData:
             commanded = torques_by_receive_time(sorted(poses), loose)
         stamps = sorted(set(poses) & set(references) & set(commanded))
         if len(stamps) < 2:
-            damage = skipped_note(reader.skipped_records)
+            damage = reader.warning
             raise BagError(f'{self.source}: expected at least two steps where {truth}, '
                            f'reference and wheel_torques line up by stamp, got {len(stamps)}'
                            + (f' ({damage})' if damage else ''))
@@ -161,6 +161,7 @@ class RunData:
             dtype=float)
         self.has_surfaces = bool(surfaces)
         self.skipped_records = reader.skipped_records
+        self.warning = reader.warning
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""

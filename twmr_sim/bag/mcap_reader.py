@@ -41,6 +41,24 @@ class _ChunkIndex(NamedTuple):
     offset: int
     length: int
     channel_ids: frozenset[int]
+    counts: dict[int, int]  # messages per channel, from the message index sizes ({}: unknown)
+
+
+def _index_counts(offsets: dict[int, int], end: int) -> dict[int, int]:
+    """Messages per channel of a chunk, from where its message index records start.
+
+    A message index record is 15 bytes and 16 per message; each ends where the next one
+    starts, the last at ``end``.
+    """
+    ordered = sorted((offset, cid) for cid, offset in offsets.items())
+    bounds = [offset for offset, _ in ordered[1:]] + [end] if ordered else []
+    counts = {}
+    for (offset, cid), stop in zip(ordered, bounds, strict=True):
+        size = stop - offset - 15
+        if size < 0 or size % 16:
+            return {}
+        counts[cid] = size // 16
+    return counts
 
 
 class McapFileReader:
@@ -79,8 +97,9 @@ class McapFileReader:
         """Readable messages in the file."""
         return sum(self.counts.values())
 
-    def _skip(self, offset: Optional[int], reason: str) -> None:
-        self.skipped.append(SkippedRecord(self.path, offset, reason))
+    def _skip(self, offset: Optional[int], reason: str,
+              lost: tuple[tuple[str, int], ...] = ()) -> None:
+        self.skipped.append(SkippedRecord(self.path, offset, reason, lost))
 
     def _load(self) -> None:
         try:
@@ -215,12 +234,14 @@ class McapFileReader:
         last = fields.number(rec.U64, 'chunk index end time')
         offset = fields.number(rec.U64, 'chunk index offset')
         length = fields.number(rec.U64, 'chunk index length')
-        channel_ids = frozenset(fields.id_map('chunk index message index offsets'))
+        index_offsets = fields.id_map('chunk index message index offsets')
+        index_length = fields.number(rec.U64, 'chunk index message index length')
         if not data_start <= offset <= data_end - rec.RECORD.size \
                 or not rec.RECORD.size <= length <= data_end - offset:
             raise RecordError(f'chunk index: a chunk of {length} bytes at {offset} outside '
                               f'the data ({data_start} to {data_end})')
-        return _ChunkIndex(first, last, offset, length, channel_ids)
+        return _ChunkIndex(first, last, offset, length, frozenset(index_offsets),
+                           _index_counts(index_offsets, offset + length + index_length))
 
     def _records_of_chunk(self, body: memoryview, messages: list[Scanned]) -> None:
         for opcode, _, inner in rec.records(rec.chunk_records(body), 'chunk'):
@@ -292,7 +313,7 @@ class McapFileReader:
         if unknown:
             lost = sum(1 for m in messages if m[1] not in self.channels)
             self._skip(None, f'{lost} message(s) on channel id(s) {unknown}, which no '
-                             'channel record defines')
+                             'channel record defines', (('', lost),))
             messages = [m for m in messages if m[1] in self.channels]
         if any(messages[i][0] > messages[i + 1][0] for i in range(len(messages) - 1)):
             messages.sort(key=lambda m: m[0])
@@ -320,8 +341,24 @@ class McapFileReader:
         except (RecordError, struct.error) as damage:
             if chunk.offset not in self._damaged_chunks:
                 self._damaged_chunks.add(chunk.offset)
-                self._skip(chunk.offset, str(damage.args[0]))
+                self._skip(chunk.offset, str(damage.args[0]), self._lost(chunk, found))
         return found
+
+    def _lost(self, chunk: _ChunkIndex, found: list[Scanned]) -> tuple[tuple[str, int], ...]:
+        """Messages per topic that a damaged chunk's index lists and were not read."""
+        if not chunk.counts:
+            return ()
+        read: dict[int, int] = {}
+        for _, channel_id, _ in found:
+            read[channel_id] = read.get(channel_id, 0) + 1
+        lost: dict[str, int] = {}
+        for channel_id, expected in chunk.counts.items():
+            missing = expected - read.get(channel_id, 0)
+            if missing > 0:
+                channel = self.channels.get(channel_id)
+                topic = channel.topic if channel else ''
+                lost[topic] = lost.get(topic, 0) + missing
+        return tuple(sorted(lost.items()))
 
     def messages(self, topics: Optional[set[str]], start_ns: Optional[int]
                  ) -> Iterator[BagMessage]:

@@ -3,8 +3,9 @@
 """One ``.mcap`` file of a bag being written: rosbags' MCAP storage with rosbag2's naming.
 
 What rosbags' ``McapWriter`` leaves out: a file name of the caller's choice (rosbag2's
-``NAME_<index>.mcap``), a chunk closed and flushed by size or by age, and the channel metadata
-rosbag2 writes (offered QoS and type hash). No rclpy.
+``NAME_<index>.mcap``), a chunk closed and flushed by size or by age, the channel metadata
+rosbag2 writes (offered QoS and type hash), and each chunk's CRC (rosbags writes 0, "none"),
+by which a reader tells a damaged chunk from a sound one. No rclpy.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from io import BytesIO
 from pathlib import Path
 import struct
 import time
+import zlib
 
 from rosbags.interfaces import Connection, ConnectionExtRosbag2
 from rosbags.rosbag2.storage_mcap import (
@@ -33,6 +35,9 @@ MAX_TIME = 2**63 - 1
 #: replaced by '' in everything written.
 NO_HASH = 'RIHS01_' + '0' * 64
 _MESSAGE_HEADER = struct.Struct('<BQHIQQ')
+# A chunk record: opcode, length, start and end time, uncompressed size, then the CRC.
+_CHUNK_CRC_AT = 1 + 8 + 3 * 8
+_CRC = struct.Struct('<I')
 _OP_MESSAGE = 0x05
 
 
@@ -118,6 +123,16 @@ class McapFileWriter(McapWriter):
         if chunk.bio.tell() >= self.chunk_size \
                 or time.monotonic() - self.pending_since >= self.flush_period:
             self.flush()
+
+    def close_chunk(self) -> None:
+        """Write the open chunk (rosbags' ``close_chunk``), then its CRC into its header."""
+        crc = zlib.crc32(self.chunk.bio.getbuffer())
+        start = self.bio.tell()
+        super().close_chunk()
+        end = self.bio.tell()
+        self.bio.seek(start + _CHUNK_CRC_AT)
+        self.bio.write(_CRC.pack(crc))
+        self.bio.seek(end)
 
     def flush(self) -> None:
         """Close the open chunk if it holds a message; hand the file's bytes to the OS."""

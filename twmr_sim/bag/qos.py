@@ -126,17 +126,21 @@ def _policy(value: Any) -> Any:
     return 'unknown'
 
 
+def _integer(value: Any) -> int:
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):  # OverflowError: int(float('inf'))
+        return 0
+
+
 def _time(value: Any) -> dict[str, int]:
     if isinstance(value, Mapping):
-        return {'sec': int(value.get('sec', 0)), 'nsec': int(value.get('nsec', 0))}
+        return {'sec': _integer(value.get('sec', 0)), 'nsec': _integer(value.get('nsec', 0))}
     return {'sec': 0, 'nsec': 0}
 
 
 def _complete(item: Mapping[str, Any]) -> dict[str, Any]:
-    try:
-        depth = int(item.get('depth', 0))
-    except (TypeError, ValueError):
-        depth = 0
+    depth = _integer(item.get('depth', 0))
     return {
         'history': _policy(item.get('history')),
         'depth': depth,

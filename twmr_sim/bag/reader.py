@@ -39,7 +39,7 @@ from twmr_sim.bag.metadata import load_metadata, METADATA_FILE
 from twmr_sim.bag.qos import parse_offered_qos
 from twmr_sim.bag.ros1_reader import Ros1FileReader
 from twmr_sim.bag.sqlite3_reader import Sqlite3FileReader
-from twmr_sim.bag.storage import BagMessage, SkippedRecord, StorageFile
+from twmr_sim.bag.storage import BagMessage, skipped_note, SkippedRecord, StorageFile
 from twmr_sim.errors import BagError
 
 __all__ = ['STORAGES', 'BagMessage', 'BagReader', 'SkippedRecord', 'TopicInfo']
@@ -83,9 +83,36 @@ class _TopicRecord(NamedTuple):
     type_description_hash: str
 
 
-def _list(info: Mapping[str, Any], key: str) -> list[Any]:
+class _MetadataDamage(BagError):
+    """``metadata.yaml`` does not parse or has a field of the wrong type."""
+
+
+def _shown(value: Any) -> str:
+    """``value`` for an error message: its repr, cut to one short line."""
+    text = ' '.join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
+def _entries(info: Mapping[str, Any], key: str, metadata_file: Path) -> list[Mapping[str, Any]]:
+    """The mappings listed under ``key`` (none where it is absent)."""
     value = info.get(key)
-    return value if isinstance(value, list) else []
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(x, Mapping) for x in value):
+        raise _MetadataDamage(f'{metadata_file}: {key}: expected a list of mappings, got '
+                              f'{_shown(value)}')
+    return value
+
+
+def _strings(info: Mapping[str, Any], key: str, metadata_file: Path) -> list[Any]:
+    """The list under ``key`` (empty where it is absent)."""
+    value = info.get(key)
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise _MetadataDamage(f'{metadata_file}: {key}: expected a list of file names, got '
+                              f'{_shown(value)}')
+    return value
 
 
 class BagReader:
@@ -103,6 +130,9 @@ class BagReader:
         recovered_files: Files that had no valid footer or summary (read by recovery).
         message_types: The bag's types (``deserialized`` uses them).
 
+    A ``metadata.yaml`` that does not parse or has a field of the wrong type is set aside
+    (``metadata_warning``) and the directory's storage files are read as if it were absent.
+
     Args:
         path: Bag directory, its ``metadata.yaml``, or an ``.mcap``, ``.db3`` or ``.bag`` file.
         allow_empty: Accept a bag without messages (else ``BagError``).
@@ -117,6 +147,7 @@ class BagReader:
         self.path = Path(path)
         self.metadata_version: Optional[int] = None
         self.storage = 'mcap'
+        self._metadata_damage = ''
         self._skipped: list[SkippedRecord] = []
         self._skipped_seen: set[SkippedRecord] = set()
         metadata: dict[str, _TopicRecord] = {}
@@ -127,8 +158,13 @@ class BagReader:
         if self.path.is_dir():
             metadata_file = self.path / METADATA_FILE
             if metadata_file.is_file():
-                file_names, metadata = self._read_metadata(metadata_file)
-                self.files = tuple(self._resolve_file(metadata_file, n) for n in file_names)
+                try:
+                    file_names, metadata = self._read_metadata(metadata_file)
+                    self.files = tuple(self._resolve_file(metadata_file, n)
+                                       for n in file_names)
+                except _MetadataDamage as damage:  # as rosbag2's reindexing: the files alone
+                    self._metadata_damage = str(damage)
+                    self.files = self._found_files()
             else:
                 self.files = self._found_files()
         elif self.path.suffix in STORAGES:
@@ -138,7 +174,10 @@ class BagReader:
             raise BagError(f'{self.path}: not a bag (expected a bag directory, or an .mcap, '
                            '.db3 or ROS 1 .bag file)')
         self.message_types = MessageTypes(ros1=self.storage == 'ros1')
-        self._sources = [self._open(f) for f in self.files]
+        try:
+            self._sources = [self._open(f) for f in self.files]
+        except BagError as exc:
+            raise self._error(str(exc)) from None
         for source in self._sources:
             for channel in source.channels.values():
                 self.message_types.define(channel.type, channel.definition)
@@ -150,10 +189,10 @@ class BagReader:
         self.end_time_ns = max((s.end_ns for s in with_messages), default=0)
         if self.message_count == 0 and not allow_empty:
             if self.recovered_files:
-                raise BagError(
+                raise self._error(
                     f'{self.recovered_files[0]}: truncated MCAP file with no complete '
                     'message record (nothing readable)')
-            raise BagError(f'{self.path}: bag is empty (no messages)')
+            raise self._error(f'{self.path}: bag is empty (no messages)')
 
     @property
     def duration_ns(self) -> int:
@@ -164,6 +203,29 @@ class BagReader:
     def skipped_records(self) -> tuple[SkippedRecord, ...]:
         """Damaged records skipped so far: found on opening, and while reading messages."""
         return tuple(r for s in self._sources for r in s.skipped) + tuple(self._skipped)
+
+    @property
+    def metadata_warning(self) -> str:
+        """Why ``metadata.yaml`` was not used and the storage files were read alone; or ``''``."""
+        if not self._metadata_damage:
+            return ''
+        return f'{self._metadata_damage}; read the storage files alone instead'
+
+    @property
+    def warning(self) -> str:
+        """One line on what was not read as recorded; ``''`` for an intact bag.
+
+        It joins ``metadata_warning`` and the records skipped so far, with the messages they
+        cost per topic (``storage.skipped_note``).
+        """
+        return '; '.join(part for part in (self.metadata_warning,
+                                           skipped_note(self.skipped_records)) if part)
+
+    def _error(self, message: str) -> BagError:
+        """``message`` as a ``BagError``, with why ``metadata.yaml`` could not help."""
+        if self._metadata_damage:
+            message += f' (and {self._metadata_damage})'
+        return BagError(message)
 
     def __enter__(self) -> 'BagReader':
         return self
@@ -183,6 +245,9 @@ class BagReader:
             if found:
                 self.storage = storage
                 return tuple(found)
+        if self._metadata_damage:
+            raise BagError(f'{self._metadata_damage}, and the bag has no .mcap, .db3 or .bag '
+                           'file to read instead')
         raise BagError(f'{self.path}: not a bag (no {METADATA_FILE} and no .mcap, .db3 or '
                        '.bag file)')
 
@@ -195,41 +260,65 @@ class BagReader:
 
     def _read_metadata(self, metadata_file: Path
                        ) -> tuple[list[str], dict[str, _TopicRecord]]:
-        info = load_metadata(self.path)
+        """The storage files and topics ``metadata.yaml`` lists.
+
+        Raises:
+            _MetadataDamage: It does not parse, or a field has the wrong type.
+            BagError: It asks for what this reader does not support (a later version,
+                another storage, compression).
+        """
+        try:
+            info = load_metadata(self.path)
+        except BagError as exc:
+            raise _MetadataDamage(str(exc)) from None
         version = info.get('version')
-        if not isinstance(version, int) or isinstance(version, bool) \
-                or not 1 <= version <= _MAX_METADATA_VERSION:
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise _MetadataDamage(f'{metadata_file}: version: expected an integer from 1 to '
+                                  f'{_MAX_METADATA_VERSION}, got {_shown(version)}')
+        if version > _MAX_METADATA_VERSION:
             raise BagError(f'{metadata_file}: unsupported metadata version {version!r} '
                            f'(expected 1 to {_MAX_METADATA_VERSION})')
-        self.metadata_version = version
-        storage = info.get('storage_identifier', 'mcap') or 'mcap'
+        storage = info.get('storage_identifier') or 'mcap'
+        if not isinstance(storage, str):
+            raise _MetadataDamage(f'{metadata_file}: storage_identifier: expected a string, '
+                                  f'got {_shown(storage)}')
         if storage not in ('mcap', 'sqlite3'):
             raise BagError(f'{metadata_file}: storage {storage!r} is not supported '
                            '(expected mcap or sqlite3)')
-        self.storage = storage
         compression = info.get('compression_format') or ''
+        if not isinstance(compression, str):
+            raise _MetadataDamage(f'{metadata_file}: compression_format: expected a string, '
+                                  f'got {_shown(compression)}')
         if compression:
             raise BagError(f'{metadata_file}: compressed bags ({compression}, mode '
                            f'{info.get("compression_mode") or "?"}) are not supported')
-        names = _list(info, 'relative_file_paths') or [
-            f.get('path') for f in _list(info, 'files') if isinstance(f, Mapping)]
+        names = _strings(info, 'relative_file_paths', metadata_file) or [
+            f.get('path') for f in _entries(info, 'files', metadata_file)]
         if not names or not all(isinstance(n, str) and n for n in names):
-            raise BagError(f'{metadata_file}: lists no storage file '
-                           '(relative_file_paths and files are empty)')
+            raise _MetadataDamage(f'{metadata_file}: relative_file_paths: expected the '
+                                  f'storage file names, got {_shown(names)}')
         topics: dict[str, _TopicRecord] = {}
-        for entry in _list(info, 'topics_with_message_count'):
-            topic = entry.get('topic_metadata') if isinstance(entry, Mapping) else None
-            if not isinstance(topic, Mapping) or not topic.get('name') \
-                    or not topic.get('type'):
-                raise BagError(f'{metadata_file}: a topics_with_message_count entry has no '
-                               'topic_metadata name and type')
-            name = str(topic['name'])
+        for index, entry in enumerate(_entries(info, 'topics_with_message_count',
+                                               metadata_file)):
+            topic = entry.get('topic_metadata')
+            if not isinstance(topic, Mapping) or not isinstance(topic.get('name'), str) \
+                    or not isinstance(topic.get('type'), str) or not topic['name'] \
+                    or not topic['type']:
+                raise _MetadataDamage(f'{metadata_file}: topics_with_message_count[{index}]: '
+                                      'expected topic_metadata with a name and a type, got '
+                                      f'{_shown(topic)}')
+            name = topic['name']
+            try:
+                offered_qos = parse_offered_qos(topic.get('offered_qos_profiles'),
+                                                f'{metadata_file}: topic {name}')
+            except BagError as exc:
+                raise _MetadataDamage(str(exc)) from None
             topics[name] = _TopicRecord(
-                normalize_type_name(str(topic['type'])),
-                str(topic.get('serialization_format') or 'cdr'),
-                parse_offered_qos(topic.get('offered_qos_profiles'),
-                                  f'{metadata_file}: topic {name}'),
+                normalize_type_name(topic['type']),
+                str(topic.get('serialization_format') or 'cdr'), offered_qos,
                 str(topic.get('type_description_hash') or ''))
+        self.metadata_version = version
+        self.storage = storage
         return list(names), topics
 
     def _resolve_file(self, metadata_file: Path, name: str) -> Path:
@@ -330,7 +419,8 @@ class BagReader:
                 yield message, self.message_types.deserialize(message.data, type_name)
             except MessageDataError as exc:
                 skip = SkippedRecord(self.path, None, f'message on {message.topic} logged at '
-                                                      f'{message.log_time_ns} ns: {exc}')
+                                                      f'{message.log_time_ns} ns: {exc}',
+                                     ((message.topic, 1),))
                 if skip not in self._skipped_seen:  # once, however often it is read
                     self._skipped_seen.add(skip)
                     self._skipped.append(skip)

@@ -154,7 +154,8 @@ class Ros1FileReader:
                     cdr = self._types.ros1_to_cdr(data, info.type)
                 except (MessageDataError, MissingMessageTypeError) as exc:
                     skip = SkippedRecord(self.path, None, f'message on {info.topic} logged at '
-                                                          f'{log_time} ns: {exc}')
+                                                          f'{log_time} ns: {exc}',
+                                         ((info.topic, 1),))
                     if skip not in self._skipped_seen:  # once, however often it is read
                         self._skipped_seen.add(skip)
                         self.skipped.append(skip)

@@ -13,7 +13,7 @@ from typing import Iterator, NamedTuple, Optional, Protocol, Sequence
 from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat, Qos
 
 __all__ = ['NO_DEFINITION', 'BagMessage', 'ChannelInfo', 'SkippedRecord', 'StorageFile',
-           'one_line', 'skipped_note']
+           'one_line', 'skipped_by_topic', 'skipped_note']
 
 #: A channel whose file carries no message definition.
 NO_DEFINITION = MessageDefinition(MessageDefinitionFormat.NONE, '')
@@ -64,28 +64,51 @@ class ChannelInfo(NamedTuple):
 
 
 class SkippedRecord(NamedTuple):
-    """A record of a damaged file that could not be used and was skipped.
+    """A record of a damaged file that could not be trusted and was skipped.
 
     Attributes:
         path: The file (or, for a message that does not deserialise, the bag).
         offset: Where the record starts in the file [bytes]; ``None`` where not known.
         reason: What is wrong with it, one line.
+        lost: ``((topic, messages), …)``: the messages it cost, per topic, where known
+            (``''`` for messages whose topic is not known); empty: not known.
     """
 
     path: Path
     offset: Optional[int]
     reason: str
+    lost: tuple[tuple[str, int], ...] = ()
 
     def __str__(self) -> str:
         where = f' at byte {self.offset}' if self.offset is not None else ''
         return f'{self.path}{where}: {" ".join(self.reason.split())}'
 
 
+def skipped_by_topic(records: Sequence[SkippedRecord]) -> dict[str, int]:
+    """Messages lost per topic in ``records`` (where known; ``''``: topic not known)."""
+    lost: dict[str, int] = {}
+    for record in records:
+        for topic, messages in record.lost:
+            lost[topic] = lost.get(topic, 0) + messages
+    return lost
+
+
 def skipped_note(records: Sequence[SkippedRecord]) -> str:
-    """One line on the damaged records skipped: how many and the first; ``''`` for none."""
+    """One line on the damaged records skipped: how many, what they cost, the first one.
+
+    Returns:
+        For example ``skipped 2 damaged record(s), losing /odom 9, /reference 9; the first:
+        bag_0.mcap at byte 1204: chunk checksum mismatch``; ``''`` for no record.
+    """
     if not records:
         return ''
-    return f'skipped {len(records)} damaged record(s); the first: {records[0]}'
+    lost = skipped_by_topic(records)
+    counts = ', '.join(f'{topic or "unknown topic"} {n}' for topic, n in sorted(lost.items()))
+    unknown = sum(1 for r in records if not r.lost)
+    cost = f'losing {counts}' if counts else ''
+    if unknown:
+        cost += (' and ' if cost else '') + f'{unknown} of unknown content'
+    return f'skipped {len(records)} damaged record(s), {cost}; the first: {records[0]}'
 
 
 class StorageFile(Protocol):

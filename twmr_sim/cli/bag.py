@@ -108,7 +108,6 @@ def _record(args: argparse.Namespace) -> int:
 def _play(args: argparse.Namespace) -> int:
     from twmr_sim.bag.player import PlayOptions
     from twmr_sim.bag.reader import BagReader
-    from twmr_sim.bag.storage import skipped_note
 
     options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                           topics=tuple(args.topics or ()), remap=tuple(args.remap or ()),
@@ -134,6 +133,6 @@ def _play(args: argparse.Namespace) -> int:
     print(f'played {stats.message_count} messages on {len(stats.published)} topics in '
           f'{stats.wall_time_s:.3f} s ({stats.loops} pass{"es" if stats.loops != 1 else ""})'
           f'{skipped}', file=sys.stdout)
-    if reader.skipped_records:
-        print(f'twmr play: {skipped_note(reader.skipped_records)}')
+    if reader.warning:
+        print(f'twmr play: warning: {reader.warning}', file=sys.stderr)
     return 0

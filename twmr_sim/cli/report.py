@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import sys
 from typing import Any
 
 from twmr_sim.analysis.replay import replay_check, replay_parameters
 from twmr_sim.analysis.report import default_report_dir, recorded_wall_s, write_report
 from twmr_sim.analysis.run_data import RunData
-from twmr_sim.bag.storage import skipped_note
 from twmr_sim.cli.run import scenario_overrides
 
 
@@ -23,8 +23,8 @@ def handle_report(args: argparse.Namespace) -> int:
     write_report(data, out, recorded_wall_s(args.run))
     print(f'report of {data.source} ({len(data.timeseries)} steps, from {data.truth_topic}) '
           f'in {out}/report.md')
-    if data.skipped_records:
-        print(f'twmr report: {skipped_note(data.skipped_records)}')
+    if data.warning:
+        print(f'twmr report: warning: {data.warning}', file=sys.stderr)
     return 0
 
 
@@ -32,8 +32,8 @@ def handle_replay_check(args: argparse.Namespace) -> int:
     """``twmr replay-check``: 0 when every recorded torque is reproduced exactly, else 1."""
     files = replay_parameters(args.run, args.config, scenario_overrides(args))
     check = replay_check(args.run, files, args.namespace)
-    if check.skipped_records:
-        print(f'twmr replay-check: {skipped_note(check.skipped_records)}')
+    if check.warning:
+        print(f'twmr replay-check: warning: {check.warning}', file=sys.stderr)
     if check.first is not None:  # a first mismatch
         t_ns, replayed, recorded = check.first
         print(f'replay-check: {check.mismatches} of {check.compared} torques differ (max '
