@@ -12,6 +12,7 @@ import threading
 import time
 
 from nav_msgs.msg import Odometry
+import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -147,7 +148,8 @@ TIMING_ATTEMPTS = 3
 
 
 @pytest.mark.parametrize('name, rate', [
-    ('talker', 1.0), ('test_bag_for_seek', 1.0), ('cdr_test', 1.0), ('talker', 2.0)])
+    ('talker', 1.0), ('test_bag_for_seek', 1.0), ('cdr_test', 1.0), ('talker', 2.0),
+    ('sqlite3/talker', 1.0), ('sqlite3/cdr_test', 1.0)])
 def test_plays_rosbag2_bags_with_original_timing(fixtures_dir, collector_factory, name, rate):
     reader = BagReader(fixtures_dir / name)
     topics = {t.name: t.type for t in reader.topics.values() if t.message_count}
@@ -199,6 +201,64 @@ def test_plays_lone_mcap_file(fixtures_dir, collector_factory):
     arrays = deserialize_message(collector.received['/array_topic'][0][1],
                                  message_type('test_msgs/msg/Arrays'))
     assert len(arrays.float64_values) == 3
+
+
+def test_sqlite3_bags_play_the_messages_of_their_mcap_twins(fixtures_dir):
+    for name in ('talker', 'cdr_test'):
+        sqlite3, mcap = BagReader(fixtures_dir / 'sqlite3' / name), BagReader(fixtures_dir / name)
+        assert sqlite3.storage == 'sqlite3'
+        assert list(sqlite3.messages()) == list(mcap.messages())
+
+
+def ros1_odometry(store, i):
+    """A ROS 1 nav_msgs/Odometry at x = i (its Header has ROS 1's seq)."""
+    types = store.types
+    point = types['geometry_msgs/msg/Point'](x=float(i), y=0.0, z=0.0)
+    quaternion = types['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)
+    vector = types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0)
+    pose = types['geometry_msgs/msg/PoseWithCovariance'](
+        pose=types['geometry_msgs/msg/Pose'](position=point, orientation=quaternion),
+        covariance=np.zeros(36))
+    twist = types['geometry_msgs/msg/TwistWithCovariance'](
+        twist=types['geometry_msgs/msg/Twist'](linear=vector, angular=vector),
+        covariance=np.zeros(36))
+    header = types['std_msgs/msg/Header'](
+        seq=i, stamp=types['builtin_interfaces/msg/Time'](sec=100 + i, nanosec=5),
+        frame_id='odom')
+    return types['nav_msgs/msg/Odometry'](header=header, child_frame_id='base', pose=pose,
+                                          twist=twist)
+
+
+def test_plays_a_ros1_bag_as_cdr(tmp_path, collector_factory):
+    """A ROS 1 bag (rosbags' writer): its messages reach ROS 2 subscribers, Header without seq."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import get_typestore, Stores
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    path = tmp_path / 'robot.bag'
+    with Writer(path) as writer:
+        odom = writer.add_connection('/odom', 'nav_msgs/msg/Odometry', typestore=store)
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=store,
+                                        latching=1)
+        for i in range(10):
+            writer.write(odom, 1_000_000_000 + i * 20_000_000,
+                         store.serialize_ros1(ros1_odometry(store, i), 'nav_msgs/msg/Odometry'))
+            writer.write(chatter, 1_000_000_000 + i * 20_000_000 + 1, store.serialize_ros1(
+                store.types['std_msgs/msg/String'](data=f'hello {i}'), 'std_msgs/msg/String'))
+    reader = BagReader(path)
+    assert reader.storage == 'ros1' and reader.message_count == 20
+    assert reader.topics['/chatter'].offered_qos[0].durability.name == 'TRANSIENT_LOCAL'
+    collector = collector_factory({'/odom': 'nav_msgs/msg/Odometry',
+                                   '/chatter': 'std_msgs/msg/String'})
+    stats = collector.play(reader, PlayOptions(wait_for_subscribers=1), lambda: all(
+        len(collector.received[t]) >= 10 for t in ('/odom', '/chatter')))
+    assert stats.published == {'/odom': 10, '/chatter': 10}
+    odometry = [deserialize_message(d, Odometry) for _, d in collector.received['/odom']]
+    assert [o.pose.pose.position.x for o in odometry] == [float(i) for i in range(10)]
+    assert [(o.header.stamp.sec, o.header.stamp.nanosec, o.header.frame_id, o.child_frame_id)
+            for o in odometry] == [(100 + i, 5, 'odom', 'base') for i in range(10)]
+    texts = [deserialize_message(d, String).data for _, d in collector.received['/chatter']]
+    assert texts == [f'hello {i}' for i in range(10)]
 
 
 def test_clock_follows_bag_time(fixtures_dir, collector_factory):

@@ -225,3 +225,50 @@ def test_report_opens_the_bag_of_a_run_killed_with_sigkill(tmp_path: Path) -> No
     data = RunData(bag)
     assert len(data.timeseries) > 100
     assert metrics['settling_time_s']['1cm_1deg'] is not None
+
+
+@pytest.mark.parametrize('storage', ['sqlite3', 'ros1'])
+def test_a_bag_converted_by_rosbags_gives_the_same_report(recorded_run: Path, tmp_path: Path,
+                                                          capsys, storage: str) -> None:
+    """rosbags-convert's sqlite3 and ROS 1 copies of the run: the same metrics and rows."""
+    from rosbags.convert import convert
+
+    from twmr_sim.bag.reader import BagReader
+
+    target = tmp_path / ('converted' if storage == 'sqlite3' else 'run.bag')
+    convert([recorded_run / 'bag'], target, 'sqlite3' if storage == 'sqlite3' else 'mcap', 9,
+            None, 'file', None, None, [], [], [], [])
+    assert BagReader(target).storage == storage
+    reports = {}
+    for name, bag in (('mcap', recorded_run / 'bag'), (storage, target)):
+        out = tmp_path / f'report_{name}'
+        assert main(['report', str(bag), '--out', str(out)]) == 0
+        reports[name] = [(out / f).read_text() for f in ('metrics.json', 'timeseries.csv')]
+    assert reports[storage] == reports['mcap']
+    assert 'warning' not in capsys.readouterr().err
+    assert main(['replay-check', str(target), '--config',
+                 str(recorded_run / 'parameters.yaml')]) == 0
+    assert f'all {STEPS} torques reproduced exactly' in capsys.readouterr().out
+
+
+def test_a_damaged_chunk_gives_the_report_of_the_rest_with_one_warning(
+        recorded_run: Path, tmp_path: Path, capsys) -> None:
+    bag = tmp_path / 'damaged'
+    shutil.copytree(recorded_run / 'bag', bag)
+    mcap = next(bag.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 4096] = bytes(4096)  # a disk block inside a chunk
+    mcap.write_bytes(bytes(data))
+    out = tmp_path / 'report'
+    assert main(['report', str(bag), '--out', str(out)]) == 0
+    captured = capsys.readouterr()
+    [warning] = captured.err.strip().splitlines()
+    assert warning.startswith('twmr report: warning: skipped 1 damaged record(s), losing ')
+    assert '/odom ' in warning and 'chunk checksum mismatch' in warning
+    steps = int(captured.out.split('(')[1].split()[0])
+    assert 0.5 * STEPS < steps < STEPS
+    assert '**The bag is damaged:** skipped 1 damaged record(s)' in (out / 'report.md').read_text()
+    assert main(['replay-check', str(bag)]) == 0
+    captured = capsys.readouterr()
+    assert 'torques reproduced exactly' in captured.out
+    assert captured.err.startswith('twmr replay-check: warning: skipped 1 damaged record(s)')

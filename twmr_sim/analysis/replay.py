@@ -33,6 +33,8 @@ from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
 
 REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R used
+# What a ~/state row needs for the replay to follow it.
+STEP_FIELDS = REFERENCE_FIELDS + ('step', 's1', 's2', 'e_v1', 'e_v2')
 
 Torque = Tuple[float, float]
 # (stamp [ns], replayed torque, recorded torque or None) [N·m]
@@ -66,7 +68,7 @@ def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str
     """The parameters to replay ``run`` with.
 
     Args:
-        run: A run folder, a bag folder or an ``.mcap`` file.
+        run: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         config: A parameter file; None: the run's ``parameters.yaml`` (beside its bag), else
             the paper's.
         overrides: ``NODE.PARAM=VALUE`` overrides on top.
@@ -94,7 +96,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '',
     node's pairing rules (``OdometryPairing``) in recorded order.
 
     Args:
-        run: A run folder, a bag folder or an ``.mcap`` file.
+        run: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         files: The parameters (``replay_parameters``); ``controller_node``'s are used.
         namespace: Robot namespace of the topics.
         reader: The run's bag, opened already (``None``: opened here).
@@ -116,10 +118,10 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '',
     if state_topic is not None:
         for _, msg in reader.deserialized([state_topic]):
             row = state_row(msg)
-            if 'tau_r' in row:
-                t_ns = state_stamp_ns(row)
+            t_ns = state_stamp_ns(row)
+            if t_ns is not None and 'tau_r' in row and 'tau_l' in row:
                 recorded[t_ns] = (row['tau_r'], row['tau_l'])
-                if 'x_r' in row and 'step' in row:
+                if all(name in row for name in STEP_FIELDS):
                     steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
                                   row['s1'] == row['e_v1'] and row['s2'] == row['e_v2'],
                                   row['step']))
@@ -223,7 +225,7 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
     """Compare each replayed torque (``replay``) with the recorded one, to the last bit.
 
     Args:
-        run: A run folder, a bag folder or an ``.mcap`` file.
+        run: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         files: The parameters (``replay_parameters``).
         namespace: Robot namespace of the topics.
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Dict, List, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -31,7 +31,7 @@ def bag_path(path: Path) -> Path:
     """The bag of a run.
 
     Args:
-        path: A run folder, a bag folder or an ``.mcap`` file.
+        path: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
 
     Returns:
         The run folder's ``bag/`` when it has one, else ``path``.
@@ -60,15 +60,20 @@ def state_row(msg: Any) -> Dict[str, float]:
     return dict(zip(fields, map(float, msg.data)))  # floats, not numpy's float64
 
 
-def state_stamp_ns(row: Dict[str, float]) -> int:
-    """The odometry stamp [ns] of a ``~/state`` row.
+def state_stamp_ns(row: Dict[str, float]) -> Optional[int]:
+    """The odometry stamp [ns] of a ``~/state`` row; ``None`` for a row without one.
 
     Exact from ``stamp_sec`` and ``stamp_nanosec``; from ``t`` in older bags, which is off by
-    up to ~240 ns at wall-clock times.
+    up to ~240 ns at wall-clock times. A row of a damaged message may lack both, or hold
+    numbers that are not finite.
     """
-    if 'stamp_sec' in row:
-        return int(row['stamp_sec']) * NS_PER_S + int(row['stamp_nanosec'])
-    return round(row['t'] * NS_PER_S)
+    if 'stamp_sec' in row and 'stamp_nanosec' in row:
+        if math.isfinite(row['stamp_sec']) and math.isfinite(row['stamp_nanosec']):
+            return int(row['stamp_sec']) * NS_PER_S + int(row['stamp_nanosec'])
+        return None
+    if 't' in row and math.isfinite(row['t']):
+        return round(row['t'] * NS_PER_S)
+    return None
 
 
 def torques_by_receive_time(stamps: List[int], torques: List[Tuple[int, Tuple[float, float]]]
@@ -96,7 +101,7 @@ class RunData:
     """A recorded run joined by stamp (module docstring).
 
     Args:
-        path: A run folder, a bag folder or an ``.mcap`` file.
+        path: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         namespace: Robot namespace of the topics.
 
     Attributes:
@@ -140,10 +145,12 @@ class RunData:
                 references[t_ns] = values
             elif message.topic == state:
                 row = state_row(msg)
-                t_ns = state_stamp_ns(row)
-                surfaces[t_ns] = (row.get('s1', math.nan), row.get('s2', math.nan))
-                if 'tau_r' in row:
-                    commanded[t_ns] = (row['tau_r'], row['tau_l'])
+                stamp = state_stamp_ns(row)
+                if stamp is None:  # a damaged ~/state: nothing to join it with
+                    continue
+                surfaces[stamp] = (row.get('s1', math.nan), row.get('s2', math.nan))
+                if 'tau_r' in row and 'tau_l' in row:
+                    commanded[stamp] = (row['tau_r'], row['tau_l'])
             elif len(msg.data) == 2:
                 loose.append((message.log_time_ns, (float(msg.data[0]), float(msg.data[1]))))
         if not commanded:

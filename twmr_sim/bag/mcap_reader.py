@@ -299,12 +299,19 @@ class McapFileReader:
             fields.take(8, 'chunk data length')
             if compression:
                 raise RecordError(f'{compression} chunk cut by the end of the file')
-            for inner, _, body in rec.records(fields.data[fields.position:], 'cut chunk'):
-                if inner == rec.MESSAGE:
-                    channel_id, log_time, data = rec.message_record(body)
-                    messages.append((log_time, channel_id, data))
-                else:
-                    self._meta_record(inner, body)
+            kept = 0
+            try:
+                for inner, _, body in rec.records(fields.data[fields.position:], 'cut chunk'):
+                    if inner == rec.MESSAGE:
+                        channel_id, log_time, data = rec.message_record(body)
+                        messages.append((log_time, channel_id, data))
+                        kept += 1
+                    else:
+                        self._meta_record(inner, body)
+            except RecordError:
+                pass  # the record the cut runs through
+            raise RecordError(f'chunk cut by the end of the file: its first {kept} '
+                              'message(s) kept, the rest lost')
         except RecordError as damage:
             self._skip(position, damage.args[0])
 

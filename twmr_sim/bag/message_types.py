@@ -16,7 +16,7 @@ import re
 import threading
 from typing import Any, cast, Optional
 
-from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
+from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat, Nodetype
 from rosbags.serde import SerdeError
 from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 from rosbags.typesys.base import TypesysError
@@ -30,6 +30,8 @@ __all__ = ['MessageDataError', 'MessageTypes', 'MissingMessageTypeError', 'deser
            'message_type', 'normalize_type_name']
 
 _HEADER = 'std_msgs/msg/Header'
+# Longest fixed array of strings or messages a bag's definition may declare.
+_MAX_UNROLLED = 4096
 _TYPE_NAME = re.compile(r'[A-Za-z_]\w*/msg/[A-Za-z_]\w*')
 _IDL_SEPARATOR = '=' * 80 + '\n'
 # What parsing a definition from a damaged file can raise inside rosbags' type system.
@@ -105,6 +107,26 @@ def _parse(definition: MessageDefinition, type_name: str) -> dict[str, Any]:
     return {}
 
 
+def _check_arrays(types: dict[str, Any]) -> None:
+    """Refuse fixed arrays of strings or messages longer than ``_MAX_UNROLLED``.
+
+    rosbags' code generator writes one line per element of such an array, so a damaged
+    bound (``Point[999999999999]``) would hang it.
+
+    Raises:
+        ValueError: Naming the field.
+    """
+    for type_name, (_, fields) in types.items():
+        for field, description in fields:
+            if description[0] != Nodetype.ARRAY:
+                continue
+            element, length = description[1]
+            unrolled = element[0] == Nodetype.NAME or element[1][0] == 'string'
+            if unrolled and length > _MAX_UNROLLED:
+                raise ValueError(f'{type_name}.{field}: expected a fixed array of at most '
+                                 f'{_MAX_UNROLLED} strings or messages, got {length}')
+
+
 class MessageTypes:
     """The message types of one bag: CDR deserialisation and ROS 1 → CDR conversion.
 
@@ -129,14 +151,18 @@ class MessageTypes:
     def _register(self, name: str) -> Optional[str]:
         """Make ``name`` usable; ``None``, or why it cannot be."""
         store = self._store
+        damaged = ''
         if name not in store.fielddefs and name in self._definitions:
             try:
                 types = _parse(self._definitions[name], name)
                 if self._jazzy_header is not None and _HEADER in types:
                     types[_HEADER] = self._jazzy_header
+                _check_arrays(types)
                 store.register({k: v for k, v in types.items() if k not in store.fielddefs})
-            except _DEFINITION_ERRORS:
-                pass  # a damaged definition: an installed one may still do
+            except _DEFINITION_ERRORS as exc:  # an installed definition may still do
+                damaged = f'; the bag\'s definition cannot be used ({one_line(exc)})'
+            if name not in store.fielddefs and not damaged:
+                damaged = '; the bag\'s definition does not define it'
         if name not in store.fielddefs and not self.ros1 and _TYPE_NAME.fullmatch(name):
             try:
                 register_installed(store, name)
@@ -145,7 +171,7 @@ class MessageTypes:
         if name not in store.fielddefs:
             where = 'the bag defines it' if self.ros1 else \
                 'ROS 2 Jazzy has it, the bag defines it or it is installed'
-            return f'message type {name} is not known (expected that {where})'
+            return f'message type {name} is not known (expected that {where}){damaged}'
         try:
             store.get_msgdef(name)  # generates the (de)serialisers, checks every field type
         except _DEFINITION_ERRORS as exc:

@@ -255,7 +255,8 @@ _PLAY_DEFAULTS = PlayOptions()
 
 #: The player's parameters, all read-only.
 SCHEMA = Schema(NODE_NAME, [
-    Param('bag', 'string', '', 'Bag directory or .mcap file to play', read_only=True),
+    Param('bag', 'string', '', 'Bag directory or .mcap, .db3 or ROS 1 .bag file to play',
+          read_only=True),
     Param('rate', 'double', _PLAY_DEFAULTS.rate, 'Speed factor (2.0: twice as fast)',
           low=0.0, low_open=True, high=MAX_RATE, read_only=True),
     Param('loop', 'bool', _PLAY_DEFAULTS.loop,

@@ -104,7 +104,7 @@ class PlayerNode(Node):
     ``--ros-args -p`` and ``parameter_overrides`` win over them.
 
     Args:
-        bag: Bag directory, ``.mcap`` file, or an open ``BagReader``.
+        bag: Bag directory, bag file (``.mcap``, ``.db3``, ROS 1 ``.bag``) or a ``BagReader``.
         options: Playback options.
         node_name: The node's name.
         **node_kwargs: Passed to ``rclpy.node.Node`` (``context``, ``namespace``, …).
@@ -289,7 +289,7 @@ def play_bag(path: 'str | Path | BagReader', options: Optional[PlayOptions] = No
     """Play a bag and return what was published.
 
     Args:
-        path: Bag directory, ``.mcap`` file, or an open ``BagReader``.
+        path: Bag directory, bag file (``.mcap``, ``.db3``, ROS 1 ``.bag``) or a ``BagReader``.
         options: Playback options.
         context: An initialised rclpy context; ``None``: a private one, initialised and shut
             down here (without signal handlers).

@@ -65,6 +65,13 @@ class Sqlite3FileReader:
                                  reader.metadata.message_count)
         finally:
             reader.close()
+        for cid, connection in list(self._connections.items()):
+            if not isinstance(connection.topic, str) or not isinstance(connection.msgtype, str):
+                del self._connections[cid]  # a damaged row of the topics table
+                self.skipped.append(SkippedRecord(
+                    path, None, f'topics row {cid}: expected a topic name and type, got '
+                                f'{connection.topic!r} and {connection.msgtype!r}',
+                    (('', connection.msgcount),)))
         self.channels = {cid: self._channel(c) for cid, c in self._connections.items()}
         self.counts = {cid: c.msgcount for cid, c in self._connections.items()}
         self.start_ns = start if total else 0

@@ -48,10 +48,12 @@ def register(subparsers: Any) -> None:
     record.set_defaults(handler=_record)
 
     play = subparsers.add_parser(
-        'play', help='play a rosbag2 bag (MCAP) with its original timing',
-        description='Publish the messages of a rosbag2 bag directory or .mcap file on their '
-                    'topics with their original timing.')
-    play.add_argument('bag', type=Path, metavar='BAG', help='bag directory or .mcap file')
+        'play', help='play a bag (rosbag2 MCAP or sqlite3, ROS 1) with its original timing',
+        description='Publish the messages of a bag on their topics with their original '
+                    'timing: a rosbag2 bag directory (MCAP or sqlite3 storage), or an .mcap, '
+                    '.db3 or ROS 1 .bag file (its messages converted to CDR).')
+    play.add_argument('bag', type=Path, metavar='BAG',
+                      help='bag directory, or .mcap, .db3 or ROS 1 .bag file')
     play.add_argument('--rate', type=float, default=1.0, metavar='R',
                       help='speed factor (2.0: twice as fast)')
     play.add_argument('--loop', action='store_true', help='play again until Ctrl-C')
