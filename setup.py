@@ -34,11 +34,13 @@ setup(
         ('share/' + package_name + '/config/scenarios', _config_files('scenarios')),
         ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
     ],
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'mcap>=1.6,<2',
-                      'matplotlib'],
+    # lz4, zstd and apsw: what the bag readers decompress and open with (rosbags' own too)
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'lz4', 'apsw',
+                      "backports.zstd; python_version < '3.14'", 'matplotlib'],
     extras_require={
         'wheels': JAZZY_WHEELS,
-        'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',
+        'test': ['pytest', 'hypothesis', 'mcap>=1.6,<2', 'mcap-ros2-support',
+                 'ros-jazzy-test-msgs==2.0.3',
                  'ruff==0.17.7', 'mypy==2.4.1', 'types-PyYAML==6.0.12.20261206'],
         'cluster': ['dask[distributed]'],
         'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)

@@ -181,17 +181,55 @@ def test_a_damaged_sqlite3_file_is_one_error_naming_it(fixtures_dir, tmp_path):
     assert '\n' not in str(caught.value)
 
 
-def test_a_cut_ros1_bag_is_one_error_naming_it(tmp_path):
+def write_ros1_bag(path: Path, compression: str = '') -> Path:
+    """300 String messages as ``write_bag`` does, in ROS 1 chunks of about 1 KiB."""
     from rosbags.rosbag1 import Writer
 
-    path = tmp_path / 'cut.bag'
-    with Writer(path) as writer:
-        connection = writer.add_connection('/chatter', 'std_msgs/msg/String',
-                                           typestore=STORE)
-        for i in range(20):
-            writer.write(connection, 1_000 + i, STORE.serialize_ros1(
-                STORE.types['std_msgs/msg/String'](data=f'{i}'), 'std_msgs/msg/String'))
-    assert [msg.data for _, msg in BagReader(path).deserialized()] == [f'{i}' for i in range(20)]
+    writer = Writer(path)
+    writer.chunk_threshold = 1024
+    if compression:
+        writer.set_compression(getattr(Writer.CompressionFormat, compression))
+    with writer:
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=STORE)
+        other = writer.add_connection('/other', 'std_msgs/msg/String', typestore=STORE)
+        for i in range(MESSAGES):
+            writer.write(other if i % 3 == 0 else chatter, 1_000_000_000 + i * 1_000_000,
+                         STORE.serialize_ros1(STORE.types['std_msgs/msg/String'](
+                             data=f'message {i:05d}'), 'std_msgs/msg/String'))
+    return path
+
+
+@pytest.mark.parametrize('compression', ['', 'LZ4', 'BZ2'])
+def test_a_damaged_ros1_chunk_is_skipped_and_counted_per_topic(tmp_path, compression):
+    path = write_ros1_bag(tmp_path / 'robot.bag', compression)
+    assert texts(BagReader(path)) == [f'message {i:05d}' for i in range(MESSAGES)]
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 64] = bytes(64)
+    path.write_bytes(bytes(data))
+    reader = BagReader(path)
+    read = texts(reader)
+    assert 0 < len(read) < MESSAGES
+    assert read == [t for t in (f'message {i:05d}' for i in range(MESSAGES)) if t in read]
+    assert sum(skipped_by_topic(reader.skipped_records).values()) == MESSAGES - len(read)
+    assert reader.warning.startswith('skipped ')
+
+
+def test_a_cut_ros1_bag_is_one_error_naming_it(tmp_path):
+    path = write_ros1_bag(tmp_path / 'cut.bag')
     path.write_bytes(path.read_bytes()[:-100])
     with pytest.raises(BagError, match=r'cut.bag: not a readable ROS 1 bag'):
         BagReader(path)
+
+
+def test_play_of_a_bag_with_nothing_left_is_one_error(fixtures_dir, tmp_path, capsys):
+    from twmr_sim.cli.main import main
+
+    bag = tmp_path / 'talker'
+    shutil.copytree(fixtures_dir / 'talker', bag)
+    data = bytearray((bag / 'talker.mcap').read_bytes())
+    data[2000:2016] = bytes(16)
+    (bag / 'talker.mcap').write_bytes(bytes(data))
+    assert main(['play', str(bag)]) == 2
+    [line] = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith(f'twmr play: error: {bag}: nothing left to play (skipped 1 damaged')

@@ -17,10 +17,12 @@ MCAP files are read by ``mcap_reader``, sqlite3 files and ROS 1 bags through ros
 deserialise through rosbags' type store (``message_types``).
 
 A truncated ``.mcap`` file is read as far as it goes and listed in
-``BagReader.recovered_files``; records that cannot be decoded (and messages that do not
-deserialise) are skipped and listed in ``BagReader.skipped_records``. Every failure raises
-``twmr_sim.errors.BagError`` with a one-line message that names the file and says what is
-missing or wrong.
+``BagReader.recovered_files``; records that cannot be trusted (and messages that do not
+deserialise) are skipped and listed in ``BagReader.skipped_records``, with the messages they
+cost per topic; a ``metadata.yaml`` that does not parse or has a field of the wrong type is
+set aside for the storage files alone. ``BagReader.warning`` says all that in one line. Every
+failure raises ``twmr_sim.errors.BagError`` with a one-line message that names the file and
+says what is missing or wrong.
 """
 from __future__ import annotations
 
@@ -149,7 +151,7 @@ class BagReader:
         self.storage = 'mcap'
         self._metadata_damage = ''
         self._skipped: list[SkippedRecord] = []
-        self._skipped_seen: set[SkippedRecord] = set()
+        self._skipped_seen: set[tuple[str, int, bytes]] = set()
         metadata: dict[str, _TopicRecord] = {}
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag (file or directory does not exist)')
@@ -418,9 +420,10 @@ class BagReader:
             try:
                 yield message, self.message_types.deserialize(message.data, type_name)
             except MessageDataError as exc:
-                skip = SkippedRecord(self.path, None, f'message on {message.topic} logged at '
-                                                      f'{message.log_time_ns} ns: {exc}',
-                                     ((message.topic, 1),))
-                if skip not in self._skipped_seen:  # once, however often it is read
-                    self._skipped_seen.add(skip)
-                    self._skipped.append(skip)
+                key = (message.topic, message.log_time_ns, message.data)
+                if key not in self._skipped_seen:  # once, however often it is read
+                    self._skipped_seen.add(key)
+                    self._skipped.append(SkippedRecord(
+                        self.path, None, f'message on {message.topic} logged at '
+                                         f'{message.log_time_ns} ns: {exc}',
+                        ((message.topic, 1),)))

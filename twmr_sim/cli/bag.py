@@ -110,6 +110,7 @@ def _record(args: argparse.Namespace) -> int:
 def _play(args: argparse.Namespace) -> int:
     from twmr_sim.bag.player import PlayOptions
     from twmr_sim.bag.reader import BagReader
+    from twmr_sim.errors import BagError
 
     options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                           topics=tuple(args.topics or ()), remap=tuple(args.remap or ()),
@@ -130,6 +131,8 @@ def _play(args: argparse.Namespace) -> int:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+    if stats.message_count == 0 and reader.skipped_records and not stats.stopped:
+        raise BagError(f'{reader.path}: nothing left to play ({reader.warning})')
     skipped = ''.join(f'; skipped {topic} ({kind} not installed)'
                       for topic, kind in stats.skipped.items())
     print(f'played {stats.message_count} messages on {len(stats.published)} topics in '
