@@ -353,11 +353,15 @@ def test_damaged_bags_end_in_a_result_or_one_bag_error(sources, tmp_path, capsys
     defects = [r for r in results if 'defect' in r]
     tally = Counter(r.get('report') for r in results)
     reads = Counter(r.get('read') == 'BagError' for r in results)
+    by_bag = Counter((r['bag'], r.get('report')) for r in results)
     with capsys.disabled():
         print(f'\nfuzz (seed {SEED}): {len(results)} cases; report: {tally["ok"]} reports, '
               f'{tally["warned"]} reports with a warning, {tally["error"]} clean errors; '
               f'reader: {reads[False]} opened, {reads[True]} BagError; '
               f'{len(defects)} defects; slowest case '
               f'{max(r["seconds"] for r in results):.1f} s')
+        print('  reports / reports with a warning / clean errors by bag: ' + ', '.join(
+            f'{name} {by_bag[name, "ok"]}/{by_bag[name, "warned"]}/{by_bag[name, "error"]}'
+            for name in sorted({r['bag'] for r in results})))
     assert not defects, '\n'.join(
         f'case {r["case"]} ({r["bag"]}, {r["damage"]}): {r["defect"]}' for r in defects[:20])

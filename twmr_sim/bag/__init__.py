@@ -6,7 +6,9 @@ Modules:
     reader: ``BagReader``: a bag directory or lone file, messages in time order.
     storage: what each storage file reader gives ``BagReader`` (``BagMessage``, skipped records).
     mcap_reader: one ``.mcap`` file read through its summary, or scanned and recovered.
-    mcap_records: MCAP records decoded with every length checked.
+    mcap_records: MCAP records (chunks, messages, summary records) decoded with every length
+        checked.
+    metadata_fields: what ``metadata.yaml`` says, field by field, checked for the reader.
     sqlite3_reader: one ``.db3`` file, read through rosbags.
     ros1_reader: one ROS 1 ``.bag`` file, read through rosbags, messages converted to CDR.
     message_types: type names, deserialisation through rosbags' type store, installed classes.

@@ -15,7 +15,7 @@ import heapq
 from itertools import count
 from pathlib import Path
 import struct
-from typing import BinaryIO, Iterator, NamedTuple, Optional, Union
+from typing import BinaryIO, Iterator, Optional, Union
 import zlib
 
 from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat
@@ -33,32 +33,6 @@ _TAIL = rec.FOOTER_RECORD.size + len(MCAP_MAGIC)  # footer record and closing ma
 _DEFINITION_FORMATS = {'ros2msg': MessageDefinitionFormat.MSG,
                        'ros2idl': MessageDefinitionFormat.IDL}
 Scanned = tuple[int, int, bytes]  # log time [ns], channel id, data
-
-
-class _ChunkIndex(NamedTuple):
-    start_ns: int
-    end_ns: int
-    offset: int
-    length: int
-    channel_ids: frozenset[int]
-    counts: dict[int, int]  # messages per channel, from the message index sizes ({}: unknown)
-
-
-def _index_counts(offsets: dict[int, int], end: int) -> dict[int, int]:
-    """Messages per channel of a chunk, from where its message index records start.
-
-    A message index record is 15 bytes and 16 per message; each ends where the next one
-    starts, the last at ``end``.
-    """
-    ordered = sorted((offset, cid) for cid, offset in offsets.items())
-    bounds = [offset for offset, _ in ordered[1:]] + [end] if ordered else []
-    counts = {}
-    for (offset, cid), stop in zip(ordered, bounds, strict=True):
-        size = stop - offset - 15
-        if size < 0 or size % 16:
-            return {}
-        counts[cid] = size // 16
-    return counts
 
 
 class McapFileReader:
@@ -87,7 +61,7 @@ class McapFileReader:
         self.truncated = False
         self.skipped: list[SkippedRecord] = []
         self._schemas: dict[int, tuple[str, MessageDefinition]] = {}
-        self._chunks: list[_ChunkIndex] = []
+        self._chunks: list[rec.ChunkIndex] = []
         self._scanned: Optional[list[Scanned]] = None
         self._damaged_chunks: set[int] = set()
         self._load()
@@ -199,20 +173,13 @@ class McapFileReader:
         crc = int(rec.U32.unpack_from(footer, rec.FOOTER_RECORD.size - 4)[0])
         if crc and zlib.crc32(footer[:-4], zlib.crc32(section)) != crc:
             raise RecordError('summary checksum mismatch')
-        statistics: Optional[tuple[int, int, dict[int, int]]] = None
+        statistics: Optional[rec.Statistics] = None
         channels = []
         for opcode, _, body in rec.records(section, 'summary'):
             if opcode == rec.STATISTICS:
-                fields = Fields(body)
-                message_count = fields.number(rec.U64, 'statistics message count')
-                fields.take(18, 'statistics counts')
-                first = fields.number(rec.U64, 'statistics start time')
-                last = fields.number(rec.U64, 'statistics end time')
-                statistics = (first, last, fields.id_map('statistics channel counts'))
-                if message_count and first > last:
-                    raise RecordError(f'statistics: start time {first} after end time {last}')
+                statistics = rec.statistics(body)
             elif opcode == rec.CHUNK_INDEX:
-                self._chunks.append(self._chunk_index(body, data_start, start))
+                self._chunks.append(rec.chunk_index(body, data_start, start))
             elif opcode == rec.CHANNEL:
                 channels.append(body)  # after every schema, whatever the order
             else:
@@ -221,27 +188,10 @@ class McapFileReader:
             self._channel(body)
         if statistics is None or not self._chunks:
             return False
-        first, last, counts = statistics
-        self.counts = {cid: n for cid, n in counts.items() if cid in self.channels}
+        self.counts = {cid: n for cid, n in statistics.counts.items() if cid in self.channels}
         if self.message_count:
-            self.start_ns, self.end_ns = first, last
+            self.start_ns, self.end_ns = statistics.start_ns, statistics.end_ns
         return True
-
-    @staticmethod
-    def _chunk_index(body: memoryview, data_start: int, data_end: int) -> _ChunkIndex:
-        fields = Fields(body)
-        first = fields.number(rec.U64, 'chunk index start time')
-        last = fields.number(rec.U64, 'chunk index end time')
-        offset = fields.number(rec.U64, 'chunk index offset')
-        length = fields.number(rec.U64, 'chunk index length')
-        index_offsets = fields.id_map('chunk index message index offsets')
-        index_length = fields.number(rec.U64, 'chunk index message index length')
-        if not data_start <= offset <= data_end - rec.RECORD.size \
-                or not rec.RECORD.size <= length <= data_end - offset:
-            raise RecordError(f'chunk index: a chunk of {length} bytes at {offset} outside '
-                              f'the data ({data_start} to {data_end})')
-        return _ChunkIndex(first, last, offset, length, frozenset(index_offsets),
-                           _index_counts(index_offsets, offset + length + index_length))
 
     def _records_of_chunk(self, body: memoryview, messages: list[Scanned]) -> None:
         for opcode, _, inner in rec.records(rec.chunk_records(body), 'chunk'):
@@ -331,7 +281,7 @@ class McapFileReader:
             self.start_ns = messages[0][0]
             self.end_ns = messages[-1][0]
 
-    def _chunk_messages(self, stream: BinaryIO, chunk: _ChunkIndex) -> list[Scanned]:
+    def _chunk_messages(self, stream: BinaryIO, chunk: rec.ChunkIndex) -> list[Scanned]:
         """The messages of an indexed chunk, in file order; those before a damage are kept."""
         found: list[Scanned] = []
         try:
@@ -351,7 +301,7 @@ class McapFileReader:
                 self._skip(chunk.offset, str(damage.args[0]), self._lost(chunk, found))
         return found
 
-    def _lost(self, chunk: _ChunkIndex, found: list[Scanned]) -> tuple[tuple[str, int], ...]:
+    def _lost(self, chunk: rec.ChunkIndex, found: list[Scanned]) -> tuple[tuple[str, int], ...]:
         """Messages per topic that a damaged chunk's index lists and were not read."""
         if not chunk.counts:
             return ()
@@ -391,7 +341,7 @@ class McapFileReader:
         # The mcap library's order: log time, then chunk offset, then place in the chunk. A
         # chunk goes into the queue at its start time and is read when it comes out.
         order = count()
-        Entry = tuple[int, int, int, int, Union[_ChunkIndex, tuple[int, bytes]]]
+        Entry = tuple[int, int, int, int, Union[rec.ChunkIndex, tuple[int, bytes]]]
         queue: list[Entry] = [
             (chunk.start_ns, chunk.offset, -1, next(order), chunk) for chunk in self._chunks
             if (start_ns is None or chunk.end_ns >= start_ns)
@@ -404,7 +354,7 @@ class McapFileReader:
         with stream:
             while queue:
                 log_time, offset, _, _, item = heapq.heappop(queue)
-                if isinstance(item, _ChunkIndex):
+                if isinstance(item, rec.ChunkIndex):
                     for index, (time_ns, channel_id, data) in enumerate(
                             self._chunk_messages(stream, item)):
                         if channel_id in wanted and (start_ns is None or time_ns >= start_ns):

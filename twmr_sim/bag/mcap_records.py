@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import struct
 import sys
-from typing import Iterator, Optional
+from typing import Iterator, NamedTuple, Optional
 import zlib
 
 import lz4.frame  # type: ignore[import-untyped]
@@ -22,8 +22,9 @@ if sys.version_info >= (3, 14):
 else:
     from backports import zstd
 
-__all__ = ['MAX_CHUNK_BYTES', 'MCAP_MAGIC', 'Fields', 'RecordError', 'chunk_records',
-           'decompress', 'message_record', 'records']
+__all__ = ['MAX_CHUNK_BYTES', 'MCAP_MAGIC', 'ChunkIndex', 'Fields', 'RecordError', 'Statistics',
+           'chunk_index', 'chunk_records', 'decompress', 'message_record', 'records',
+           'statistics']
 
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 #: A chunk larger than this when uncompressed is taken for a damaged one [bytes].
@@ -91,6 +92,99 @@ class Fields:
             raise RecordError(f'{what}: expected a multiple of {_ID_ENTRY.size} bytes, '
                               f'got {size}')
         return dict(_ID_ENTRY.iter_unpack(self.data[start:start + size]))
+
+
+class ChunkIndex(NamedTuple):
+    """Where a chunk is and what its message index says it holds.
+
+    Attributes:
+        start_ns: Log time of its first message [ns].
+        end_ns: Log time of its last message [ns].
+        offset: Where its record starts in the file [bytes].
+        length: Its record's length, header included [bytes].
+        channel_ids: The channels it holds messages of.
+        counts: Messages per channel, from the message index sizes (``{}``: not known).
+    """
+
+    start_ns: int
+    end_ns: int
+    offset: int
+    length: int
+    channel_ids: frozenset[int]
+    counts: dict[int, int]
+
+
+def _index_counts(offsets: dict[int, int], end: int) -> dict[int, int]:
+    """Messages per channel of a chunk, from where its message index records start.
+
+    A message index record is 15 bytes and 16 per message; each ends where the next one
+    starts, the last at ``end``.
+    """
+    ordered = sorted((offset, cid) for cid, offset in offsets.items())
+    bounds = [offset for offset, _ in ordered[1:]] + [end] if ordered else []
+    counts = {}
+    for (offset, cid), stop in zip(ordered, bounds, strict=True):
+        size = stop - offset - 15
+        if size < 0 or size % 16:
+            return {}
+        counts[cid] = size // 16
+    return counts
+
+
+def chunk_index(body: 'bytes | memoryview', data_start: int, data_end: int) -> ChunkIndex:
+    """A chunk index record of the summary, its chunk checked to lie in the data section.
+
+    Args:
+        body: The record's body.
+        data_start: Where the data section starts [bytes].
+        data_end: Where it ends (the summary's start) [bytes].
+
+    Raises:
+        RecordError: A field runs past the body, or the chunk lies outside the data.
+    """
+    fields = Fields(body)
+    first = fields.number(U64, 'chunk index start time')
+    last = fields.number(U64, 'chunk index end time')
+    offset = fields.number(U64, 'chunk index offset')
+    length = fields.number(U64, 'chunk index length')
+    index_offsets = fields.id_map('chunk index message index offsets')
+    index_length = fields.number(U64, 'chunk index message index length')
+    if not data_start <= offset <= data_end - RECORD.size \
+            or not RECORD.size <= length <= data_end - offset:
+        raise RecordError(f'chunk index: a chunk of {length} bytes at {offset} outside '
+                          f'the data ({data_start} to {data_end})')
+    return ChunkIndex(first, last, offset, length, frozenset(index_offsets),
+                      _index_counts(index_offsets, offset + length + index_length))
+
+
+class Statistics(NamedTuple):
+    """What a statistics record says of the file's messages.
+
+    Attributes:
+        start_ns: Log time of the first message [ns].
+        end_ns: Log time of the last message [ns].
+        counts: Messages per channel id.
+    """
+
+    start_ns: int
+    end_ns: int
+    counts: dict[int, int]
+
+
+def statistics(body: 'bytes | memoryview') -> Statistics:
+    """A statistics record.
+
+    Raises:
+        RecordError: A field runs past the body, or the time range is reversed.
+    """
+    fields = Fields(body)
+    message_count = fields.number(U64, 'statistics message count')
+    fields.take(18, 'statistics counts')  # schemas, channels, attachments, metadata, chunks
+    first = fields.number(U64, 'statistics start time')
+    last = fields.number(U64, 'statistics end time')
+    if message_count and first > last:
+        raise RecordError(f'statistics: start time {first} after end time {last}')
+    return Statistics(first, last, fields.id_map('statistics channel counts'))
 
 
 def records(data: 'bytes | memoryview', what: str) -> Iterator[tuple[int, int, memoryview]]:

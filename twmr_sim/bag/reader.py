@@ -31,14 +31,14 @@ import heapq
 import os
 from pathlib import Path
 import re
-from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Optional
+from typing import Any, Iterable, Iterator, Mapping, Optional
 
 from rosbags.interfaces import Qos
 
 from twmr_sim.bag.mcap_reader import McapFileReader
-from twmr_sim.bag.message_types import MessageDataError, MessageTypes, normalize_type_name
-from twmr_sim.bag.metadata import load_metadata, METADATA_FILE
-from twmr_sim.bag.qos import parse_offered_qos
+from twmr_sim.bag.message_types import MessageDataError, MessageTypes
+from twmr_sim.bag.metadata import METADATA_FILE
+from twmr_sim.bag.metadata_fields import MetadataDamage, read_bag_metadata, TopicRecord
 from twmr_sim.bag.ros1_reader import Ros1FileReader
 from twmr_sim.bag.sqlite3_reader import Sqlite3FileReader
 from twmr_sim.bag.storage import BagMessage, skipped_note, SkippedRecord, StorageFile
@@ -46,7 +46,6 @@ from twmr_sim.errors import BagError
 
 __all__ = ['STORAGES', 'BagMessage', 'BagReader', 'SkippedRecord', 'TopicInfo']
 
-_MAX_METADATA_VERSION = 9
 #: Storage by file suffix: what a bag directory or a lone file can hold.
 STORAGES = {'.mcap': 'mcap', '.db3': 'sqlite3', '.bag': 'ros1'}
 
@@ -76,45 +75,6 @@ def _split_order(path: Path) -> list[Any]:
     """Sort key putting ``bag_2.mcap`` before ``bag_10.mcap``."""
     return [int(token) if token.isdigit() else token
             for token in re.split(r'(\d+)', path.name)]
-
-
-class _TopicRecord(NamedTuple):
-    type: str
-    serialization_format: str
-    offered_qos: tuple[Qos, ...]
-    type_description_hash: str
-
-
-class _MetadataDamage(BagError):
-    """``metadata.yaml`` does not parse or has a field of the wrong type."""
-
-
-def _shown(value: Any) -> str:
-    """``value`` for an error message: its repr, cut to one short line."""
-    text = ' '.join(repr(value).split())
-    return text if len(text) <= 60 else text[:57] + '...'
-
-
-def _entries(info: Mapping[str, Any], key: str, metadata_file: Path) -> list[Mapping[str, Any]]:
-    """The mappings listed under ``key`` (none where it is absent)."""
-    value = info.get(key)
-    if value is None:
-        return []
-    if not isinstance(value, list) or not all(isinstance(x, Mapping) for x in value):
-        raise _MetadataDamage(f'{metadata_file}: {key}: expected a list of mappings, got '
-                              f'{_shown(value)}')
-    return value
-
-
-def _strings(info: Mapping[str, Any], key: str, metadata_file: Path) -> list[Any]:
-    """The list under ``key`` (empty where it is absent)."""
-    value = info.get(key)
-    if value is None:
-        return []
-    if not isinstance(value, list):
-        raise _MetadataDamage(f'{metadata_file}: {key}: expected a list of file names, got '
-                              f'{_shown(value)}')
-    return value
 
 
 class BagReader:
@@ -152,7 +112,7 @@ class BagReader:
         self._metadata_damage = ''
         self._skipped: list[SkippedRecord] = []
         self._skipped_seen: set[tuple[str, int, bytes]] = set()
-        metadata: dict[str, _TopicRecord] = {}
+        metadata: dict[str, TopicRecord] = {}
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag (file or directory does not exist)')
         if self.path.is_file() and self.path.name == METADATA_FILE:
@@ -161,10 +121,12 @@ class BagReader:
             metadata_file = self.path / METADATA_FILE
             if metadata_file.is_file():
                 try:
-                    file_names, metadata = self._read_metadata(metadata_file)
+                    info = read_bag_metadata(self.path)
+                    self.metadata_version, self.storage = info.version, info.storage
+                    metadata = info.topics
                     self.files = tuple(self._resolve_file(metadata_file, n)
-                                       for n in file_names)
-                except _MetadataDamage as damage:  # as rosbag2's reindexing: the files alone
+                                       for n in info.file_names)
+                except MetadataDamage as damage:  # as rosbag2's reindexing: the files alone
                     self._metadata_damage = str(damage)
                     self.files = self._found_files()
             else:
@@ -260,69 +222,6 @@ class BagReader:
             return Ros1FileReader(path, self.message_types)
         return McapFileReader(path)
 
-    def _read_metadata(self, metadata_file: Path
-                       ) -> tuple[list[str], dict[str, _TopicRecord]]:
-        """The storage files and topics ``metadata.yaml`` lists.
-
-        Raises:
-            _MetadataDamage: It does not parse, or a field has the wrong type.
-            BagError: It asks for what this reader does not support (a later version,
-                another storage, compression).
-        """
-        try:
-            info = load_metadata(self.path)
-        except BagError as exc:
-            raise _MetadataDamage(str(exc)) from None
-        version = info.get('version')
-        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-            raise _MetadataDamage(f'{metadata_file}: version: expected an integer from 1 to '
-                                  f'{_MAX_METADATA_VERSION}, got {_shown(version)}')
-        if version > _MAX_METADATA_VERSION:
-            raise BagError(f'{metadata_file}: unsupported metadata version {version!r} '
-                           f'(expected 1 to {_MAX_METADATA_VERSION})')
-        storage = info.get('storage_identifier') or 'mcap'
-        if not isinstance(storage, str):
-            raise _MetadataDamage(f'{metadata_file}: storage_identifier: expected a string, '
-                                  f'got {_shown(storage)}')
-        if storage not in ('mcap', 'sqlite3'):
-            raise BagError(f'{metadata_file}: storage {storage!r} is not supported '
-                           '(expected mcap or sqlite3)')
-        compression = info.get('compression_format') or ''
-        if not isinstance(compression, str):
-            raise _MetadataDamage(f'{metadata_file}: compression_format: expected a string, '
-                                  f'got {_shown(compression)}')
-        if compression:
-            raise BagError(f'{metadata_file}: compressed bags ({compression}, mode '
-                           f'{info.get("compression_mode") or "?"}) are not supported')
-        names = _strings(info, 'relative_file_paths', metadata_file) or [
-            f.get('path') for f in _entries(info, 'files', metadata_file)]
-        if not names or not all(isinstance(n, str) and n for n in names):
-            raise _MetadataDamage(f'{metadata_file}: relative_file_paths: expected the '
-                                  f'storage file names, got {_shown(names)}')
-        topics: dict[str, _TopicRecord] = {}
-        for index, entry in enumerate(_entries(info, 'topics_with_message_count',
-                                               metadata_file)):
-            topic = entry.get('topic_metadata')
-            if not isinstance(topic, Mapping) or not isinstance(topic.get('name'), str) \
-                    or not isinstance(topic.get('type'), str) or not topic['name'] \
-                    or not topic['type']:
-                raise _MetadataDamage(f'{metadata_file}: topics_with_message_count[{index}]: '
-                                      'expected topic_metadata with a name and a type, got '
-                                      f'{_shown(topic)}')
-            name = topic['name']
-            try:
-                offered_qos = parse_offered_qos(topic.get('offered_qos_profiles'),
-                                                f'{metadata_file}: topic {name}')
-            except BagError as exc:
-                raise _MetadataDamage(str(exc)) from None
-            topics[name] = _TopicRecord(
-                normalize_type_name(topic['type']),
-                str(topic.get('serialization_format') or 'cdr'), offered_qos,
-                str(topic.get('type_description_hash') or ''))
-        self.metadata_version = version
-        self.storage = storage
-        return list(names), topics
-
     def _resolve_file(self, metadata_file: Path, name: str) -> Path:
         candidate = self.path / name
         if candidate.is_file():
@@ -333,15 +232,15 @@ class BagReader:
             return fallback
         raise BagError(f'{metadata_file}: lists storage file {name}, which is missing')
 
-    def _merge_topics(self, metadata: Mapping[str, _TopicRecord]) -> dict[str, TopicInfo]:
+    def _merge_topics(self, metadata: Mapping[str, TopicRecord]) -> dict[str, TopicInfo]:
         counts: dict[str, int] = {}
-        from_files: dict[str, _TopicRecord] = {}
+        from_files: dict[str, TopicRecord] = {}
         for source in self._sources:
             for channel_id, channel in source.channels.items():
                 counts[channel.topic] = counts.get(channel.topic, 0) \
                     + source.counts.get(channel_id, 0)
                 if channel.topic not in from_files:
-                    from_files[channel.topic] = _TopicRecord(
+                    from_files[channel.topic] = TopicRecord(
                         channel.type, channel.serialization_format, channel.offered_qos,
                         channel.type_description_hash)
         topics: dict[str, TopicInfo] = {}
