@@ -35,11 +35,15 @@ setup(
         ('share/' + package_name + '/config/sweeps', _config_files('sweeps')),
         ('share/' + package_name + '/config/tune', _config_files('tune')),
     ],
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'mcap>=1.6,<2',
-                      'matplotlib', 'tqdm~=4.70.1'],  # tqdm: the long commands' progress bars
+    # lz4, zstd and apsw: what the bag readers decompress and open with (rosbags' own too);
+    # tqdm: the long commands' progress bars
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'rosbags~=0.11.9', 'lz4==4.4.5',
+                      'apsw==3.54.1.0', "backports.zstd==1.9.0; python_version < '3.14'",
+                      'matplotlib', 'tqdm~=4.70.1'],
     extras_require={
         'wheels': JAZZY_WHEELS,
-        'test': ['pytest', 'hypothesis', 'mcap-ros2-support', 'ros-jazzy-test-msgs==2.0.3',
+        'test': ['pytest', 'hypothesis', 'mcap>=1.6,<2', 'mcap-ros2-support',
+                 'ros-jazzy-test-msgs==2.0.3',
                  'ruff==0.17.7', 'mypy==2.4.1', 'types-PyYAML==6.0.12.20261206'],
         'cluster': ['dask[distributed]'],
         'fast': ['numba>=0.68'],  # compiled plant kernel for twmr sweep (same source, bitwise)

@@ -21,11 +21,8 @@ ROS_FREE = ('twmr_control.core', 'twmr_sim.plant', 'twmr_sim.offline', 'twmr_sim
 ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'nav_msgs', 'std_msgs',
                 'std_srvs', 'geometry_msgs', 'sensor_msgs', 'rosgraph_msgs')
 # Where rclpy may be imported: the ROS parts, the bag nodes, and the benchmarks of a ROS graph.
-# bag.message_types deserialises with rclpy until reading moves onto rosbags' readers (the
-# bag issue).
 RCLPY_ALLOWED = ('twmr_control.ros', 'twmr_sim.ros', 'twmr_sim.bag.recorder_node',
-                 'twmr_sim.bag.player_node', 'twmr_sim.analysis.bench_ros',
-                 'twmr_sim.bag.message_types')
+                 'twmr_sim.bag.player_node', 'twmr_sim.analysis.bench_ros')
 
 
 def module_name(path: Path) -> str:

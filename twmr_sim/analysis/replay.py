@@ -34,6 +34,8 @@ from twmr_sim.bag.reader import BagReader
 from twmr_sim.errors import BagError
 
 REFERENCE_FIELDS = ('x_r', 'y_r', 'phi_r', 'v_r', 'omega_r')  # in ~/state: R used
+# What a ~/state row needs for the replay to follow it.
+STEP_FIELDS = REFERENCE_FIELDS + ('step', 's1', 's2', 'e_v1', 'e_v2')
 
 Torque = Tuple[float, float]
 # (stamp [ns], replayed torque, recorded torque or None) [N·m]
@@ -53,12 +55,14 @@ class ReplayCheck(NamedTuple):
         mismatches: Of those, the ones not equal to the last bit.
         worst_nm: The largest |Δτ| of a wheel [N·m].
         first: (stamp [ns], replayed, recorded) of the first mismatch, or None.
+        warning: One line on what of the bag could not be read as recorded (``''``: all).
     """
 
     compared: int
     mismatches: int
     worst_nm: float
     first: Optional[Tuple[int, Torque, Torque]]
+    warning: str = ''
 
 
 def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str]
@@ -66,7 +70,7 @@ def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str
     """The parameters to replay ``run`` with.
 
     Args:
-        run: A run folder, a bag folder or an ``.mcap`` file.
+        run: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         config: A parameter file; None: the run's ``parameters.yaml`` (beside its bag), else
             the paper's.
         overrides: ``NODE.PARAM=VALUE`` overrides on top.
@@ -83,7 +87,8 @@ def replay_parameters(run: Path, config: Optional[Path], overrides: Sequence[str
     return load_parameters(config, list(overrides))
 
 
-def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Replayed]:
+def replay(run: Path, files: Dict[str, Any], namespace: str = '',
+           reader: Optional[BagReader] = None) -> Iterator[Replayed]:
     """Feed a recorded run's odometry to a fresh controller.
 
     With the controller's ``~/state`` in the bag the replay follows it: the stamps it
@@ -93,9 +98,10 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     node's pairing rules (``OdometryPairing``) in recorded order.
 
     Args:
-        run: A run folder, a bag folder or an ``.mcap`` file.
+        run: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         files: The parameters (``replay_parameters``); ``controller_node``'s are used.
         namespace: Robot namespace of the topics.
+        reader: The run's bag, opened already (``None``: opened here).
 
     Yields:
         (odometry stamp [ns], replayed (τ_right, τ_left) [N·m], recorded torque or None).
@@ -105,7 +111,7 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     """
     flat = node_parameters(files, 'controller_node')
     config = controller_config_from_parameters(flat)
-    reader = BagReader(bag_path(run))
+    reader = reader or BagReader(bag_path(run))
     odom, reference = reader.require_topics([topic_name(namespace, 'odom'),
                                              topic_name(namespace, 'reference')])
     state_topic = reader.resolve_topic(topic_name(namespace, STATE_TOPIC))
@@ -114,10 +120,10 @@ def replay(run: Path, files: Dict[str, Any], namespace: str = '') -> Iterator[Re
     if state_topic is not None:
         for _, msg in reader.deserialized([state_topic]):
             row = state_row(msg)
-            if 'tau_r' in row:
-                t_ns = state_stamp_ns(row)
+            t_ns = state_stamp_ns(row)
+            if t_ns is not None and 'tau_r' in row and 'tau_l' in row:
                 recorded[t_ns] = (row['tau_r'], row['tau_l'])
-                if 'x_r' in row and 'step' in row:
+                if all(name in row for name in STEP_FIELDS):
                     steps.append((t_ns, ReferencePoint(*(row[name] for name in REFERENCE_FIELDS)),
                                   row['s1'] == row['e_v1'] and row['s2'] == row['e_v2'],
                                   row['step'], _accel_of(row)))
@@ -227,7 +233,7 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
     """Compare each replayed torque (``replay``) with the recorded one, to the last bit.
 
     Args:
-        run: A run folder, a bag folder or an ``.mcap`` file.
+        run: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         files: The parameters (``replay_parameters``).
         namespace: Robot namespace of the topics.
 
@@ -240,7 +246,8 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
     compared = mismatches = 0
     worst = 0.0
     first: Optional[Tuple[int, Torque, Torque]] = None
-    for t_ns, replayed, recorded in replay(Path(run), files, namespace):
+    reader = BagReader(bag_path(Path(run)))
+    for t_ns, replayed, recorded in replay(Path(run), files, namespace, reader):
         if recorded is None:
             continue
         compared += 1
@@ -251,7 +258,9 @@ def replay_check(run: Path, files: Dict[str, Any], namespace: str = '') -> Repla
             if first is None:
                 first = (t_ns, replayed, recorded)
     if compared == 0:
+        damage = reader.warning
         raise BagError(f'{bag_path(Path(run))}: expected recorded torques to compare with '
                        f'({STATE_TOPIC} with tau_r, tau_l, and a step where the integral is '
-                       'known: the first or one after an odometry timeout, S = e_v), got none')
-    return ReplayCheck(compared, mismatches, worst, first)
+                       'known: the first or one after an odometry timeout, S = e_v), got none'
+                       + (f' ({damage})' if damage else ''))
+    return ReplayCheck(compared, mismatches, worst, first, reader.warning)

@@ -43,18 +43,23 @@ def _cell(value: Any) -> str:
 
 
 def report_markdown(source: Path, metrics: Dict[str, Any],
-                    figures: List[Tuple[str, str]]) -> str:
+                    figures: List[Tuple[str, str]], warning: str = '') -> str:
     """The text of ``report.md``.
 
     Args:
         source: The bag reported on.
         metrics: Its metrics (``RunData.metrics``).
         figures: ``[(file name, caption), …]`` (``draw_figures``).
+        warning: What of the bag could not be read as recorded (``RunData.warning``),
+            noted under the title.
 
     Returns:
         Markdown: the metrics table, then each figure under its caption.
     """
-    lines = [f'# Run report: `{source}`', '', '| metric | value |', '| --- | --- |']
+    lines = [f'# Run report: `{source}`', '']
+    if warning:
+        lines += [f'**The bag is damaged:** {warning}.', '']
+    lines += ['| metric | value |', '| --- | --- |']
     lines += [f'| {name} | {_cell(value)} |' for name, value in metrics.items()]
     lines += ['', 'Errors on the true state; steady-state figures after 10 s; torques as '
               '[right, left].', '']
@@ -88,5 +93,6 @@ def write_report(data: RunData, out: Path, wall_s: float = math.nan) -> Dict[str
             figures.append(draw_odometry_drift(drift, staging))
         write_metrics(staging / 'metrics.json', metrics)
         write_timeseries(staging / 'timeseries.csv', TIMESERIES_COLUMNS, data.timeseries)
-        (staging / 'report.md').write_text(report_markdown(data.source, metrics, figures))
+        (staging / 'report.md').write_text(report_markdown(data.source, metrics, figures,
+                                                              data.warning))
     return metrics

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Dict, List, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -31,7 +31,7 @@ def bag_path(path: Path) -> Path:
     """The bag of a run.
 
     Args:
-        path: A run folder, a bag folder or an ``.mcap`` file.
+        path: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
 
     Returns:
         The run folder's ``bag/`` when it has one, else ``path``.
@@ -47,7 +47,8 @@ def topic_name(namespace: str, name: str) -> str:
 
 def odometry_values(msg: Any) -> Tuple[int, Values]:
     """The stamp [ns] and (x [m], y [m], φ [rad], v [m/s], ω [rad/s]) of a nav_msgs/Odometry."""
-    from twmr_control.ros.conversions import read_odometry  # rclpy message helpers
+    # A pure message -> numbers conversion: rosbags' objects have rclpy's field names.
+    from twmr_control.ros.conversions import read_odometry
     t_ns, x, y, phi, v, omega = read_odometry(msg)
     return t_ns, (x, y, phi, v, omega)
 
@@ -55,19 +56,24 @@ def odometry_values(msg: Any) -> Tuple[int, Values]:
 def state_row(msg: Any) -> Dict[str, float]:
     """A ``~/state`` message as ``{field: value}``, the fields named by its layout label."""
     dims = msg.layout.dim
-    fields = dims[0].label.split(',') if dims else []
-    return dict(zip(fields, msg.data))
+    fields = dims[0].label.split(',') if len(dims) else []
+    return dict(zip(fields, map(float, msg.data)))  # floats, not numpy's float64
 
 
-def state_stamp_ns(row: Dict[str, float]) -> int:
-    """The odometry stamp [ns] of a ``~/state`` row.
+def state_stamp_ns(row: Dict[str, float]) -> Optional[int]:
+    """The odometry stamp [ns] of a ``~/state`` row; ``None`` for a row without one.
 
     Exact from ``stamp_sec`` and ``stamp_nanosec``; from ``t`` in older bags, which is off by
-    up to ~240 ns at wall-clock times.
+    up to ~240 ns at wall-clock times. A row of a damaged message may lack both, or hold
+    numbers that are not finite.
     """
-    if 'stamp_sec' in row:
-        return int(row['stamp_sec']) * NS_PER_S + int(row['stamp_nanosec'])
-    return round(row['t'] * NS_PER_S)
+    if 'stamp_sec' in row and 'stamp_nanosec' in row:
+        if math.isfinite(row['stamp_sec']) and math.isfinite(row['stamp_nanosec']):
+            return int(row['stamp_sec']) * NS_PER_S + int(row['stamp_nanosec'])
+        return None
+    if 't' in row and math.isfinite(row['t']):
+        return round(row['t'] * NS_PER_S)
+    return None
 
 
 def torques_by_receive_time(stamps: List[int], torques: List[Tuple[int, Tuple[float, float]]]
@@ -95,7 +101,7 @@ class RunData:
     """A recorded run joined by stamp (module docstring).
 
     Args:
-        path: A run folder, a bag folder or an ``.mcap`` file.
+        path: A run folder, a bag folder or a bag file (``.mcap``, ``.db3``, ``.bag``).
         namespace: Robot namespace of the topics.
 
     Attributes:
@@ -104,6 +110,8 @@ class RunData:
         timeseries: One row of ``TIMESERIES_COLUMNS`` per step (SI units); S is NaN without
             ``~/state``.
         has_surfaces: Whether the bag held ``~/state`` (S).
+        skipped_records: The damaged records of the bag that were skipped.
+        warning: One line on what of the bag could not be read as recorded (``''``: all).
 
     Raises:
         BagError: The bag cannot be read, lacks a topic, or has fewer than two steps where
@@ -142,24 +150,30 @@ class RunData:
                 references[t_ns] = values
             elif message.topic == state:
                 row = state_row(msg)
-                t_ns = state_stamp_ns(row)
-                surfaces[t_ns] = (row.get('s1', math.nan), row.get('s2', math.nan))
-                if 'tau_r' in row:
-                    commanded[t_ns] = (row['tau_r'], row['tau_l'])
+                stamp = state_stamp_ns(row)
+                if stamp is None:  # a damaged ~/state: nothing to join it with
+                    continue
+                surfaces[stamp] = (row.get('s1', math.nan), row.get('s2', math.nan))
+                if 'tau_r' in row and 'tau_l' in row:
+                    commanded[stamp] = (row['tau_r'], row['tau_l'])
             elif len(msg.data) == 2:
-                loose.append((message.log_time_ns, (msg.data[0], msg.data[1])))
+                loose.append((message.log_time_ns, (float(msg.data[0]), float(msg.data[1]))))
         if not commanded:
             commanded = torques_by_receive_time(sorted(poses), loose)
         stamps = sorted(set(poses) & set(references) & set(commanded))
         if len(stamps) < 2:
+            damage = reader.warning
             raise BagError(f'{self.source}: expected at least two steps where {truth}, '
-                           f'reference and wheel_torques line up by stamp, got {len(stamps)}')
+                           f'reference and wheel_torques line up by stamp, got {len(stamps)}'
+                           + (f' ({damage})' if damage else ''))
         nan = (math.nan, math.nan)
         self.timeseries = np.array(
             [timeseries_row(t_ns * 1e-9, poses[t_ns], references[t_ns],
                             surfaces.get(t_ns, nan), commanded[t_ns]) for t_ns in stamps],
             dtype=float)
         self.has_surfaces = bool(surfaces)
+        self.skipped_records = reader.skipped_records
+        self.warning = reader.warning
 
     def column(self, name: str) -> np.ndarray:
         """The column ``name`` of ``TIMESERIES_COLUMNS`` (SI units)."""

@@ -1,19 +1,28 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Read rosbag2 bags with MCAP storage, without rosbag2 and without rclpy.
+"""Read rosbag2 bags (MCAP or sqlite3 storage) and ROS 1 bags, without rosbag2 and rclpy.
 
 Accepted inputs:
-    * a rosbag2 bag directory with ``metadata.yaml`` (versions 1 to 9; the file list comes from
-      ``relative_file_paths`` or, where that is absent, from ``files``), split over any number
-      of ``.mcap`` files;
+    * a rosbag2 bag directory with ``metadata.yaml`` (versions 1 to 9, storage ``mcap`` or
+      ``sqlite3``; the file list comes from ``relative_file_paths`` or, where that is absent,
+      from ``files``), split over any number of files;
     * a bag directory without ``metadata.yaml`` (a recording that was killed before it could
-      write one): every ``*.mcap`` file in it, in split order;
-    * a lone ``.mcap`` file: topics, types, QoS and counts come from the MCAP channels,
-      schemas and summary.
+      write one): its ``*.mcap`` files, else its ``*.db3`` files, else its ROS 1 ``*.bag``
+      files, in split order;
+    * a lone ``.mcap``, ``.db3`` or ROS 1 ``.bag`` file: topics, types, QoS and counts come
+      from the file.
 
-A truncated ``.mcap`` file is read as far as it goes (``mcap_reader``) and listed in
-``BagReader.recovered_files``. Every failure raises ``twmr_sim.errors.BagError`` with a
-one-line message that names the file and says what is missing or wrong.
+MCAP files are read by ``mcap_reader``, sqlite3 files and ROS 1 bags through rosbags
+(``sqlite3_reader``, ``ros1_reader``; a ROS 1 bag's messages come as CDR). Messages
+deserialise through rosbags' type store (``message_types``).
+
+A truncated ``.mcap`` file is read as far as it goes and listed in
+``BagReader.recovered_files``; records that cannot be trusted (and messages that do not
+deserialise) are skipped and listed in ``BagReader.skipped_records``, with the messages they
+cost per topic; a ``metadata.yaml`` that does not parse or has a field of the wrong type is
+set aside for the storage files alone. ``BagReader.warning`` says all that in one line. Every
+failure raises ``twmr_sim.errors.BagError`` with a one-line message that names the file and
+says what is missing or wrong.
 """
 from __future__ import annotations
 
@@ -22,19 +31,23 @@ import heapq
 import os
 from pathlib import Path
 import re
-from typing import Any, Iterable, Iterator, Mapping, NamedTuple, Optional
+from typing import Any, Iterable, Iterator, Mapping, Optional
 
 from rosbags.interfaces import Qos
 
-from twmr_sim.bag.mcap_reader import BagMessage, McapFileReader
-from twmr_sim.bag.message_types import deserialize, normalize_type_name
-from twmr_sim.bag.metadata import load_metadata, METADATA_FILE
-from twmr_sim.bag.qos import parse_offered_qos
+from twmr_sim.bag.mcap_reader import McapFileReader
+from twmr_sim.bag.message_types import MessageDataError, MessageTypes
+from twmr_sim.bag.metadata import METADATA_FILE
+from twmr_sim.bag.metadata_fields import MetadataDamage, read_bag_metadata, TopicRecord
+from twmr_sim.bag.ros1_reader import Ros1FileReader
+from twmr_sim.bag.sqlite3_reader import Sqlite3FileReader
+from twmr_sim.bag.storage import BagMessage, skipped_note, SkippedRecord, StorageFile
 from twmr_sim.errors import BagError
 
-__all__ = ['BagMessage', 'BagReader', 'TopicInfo']
+__all__ = ['STORAGES', 'BagMessage', 'BagReader', 'SkippedRecord', 'TopicInfo']
 
-_MAX_METADATA_VERSION = 9
+#: Storage by file suffix: what a bag directory or a lone file can hold.
+STORAGES = {'.mcap': 'mcap', '.db3': 'sqlite3', '.bag': 'ros1'}
 
 
 @dataclass(frozen=True)
@@ -44,7 +57,7 @@ class TopicInfo:
     Attributes:
         name: Topic name as recorded.
         type: Message type, ``pkg/msg/Type``.
-        serialization_format: ``cdr`` for every bag this project reads.
+        serialization_format: ``cdr`` (``ros1`` for a ROS 1 bag, read as CDR).
         message_count: Messages readable in the bag's files (after recovery, if any).
         offered_qos: QoS profiles offered by the recorded publishers (empty: unknown).
         type_description_hash: ``RIHS01_…`` or ``''`` where the bag does not say.
@@ -58,36 +71,32 @@ class TopicInfo:
     type_description_hash: str
 
 
-
-
 def _split_order(path: Path) -> list[Any]:
     """Sort key putting ``bag_2.mcap`` before ``bag_10.mcap``."""
     return [int(token) if token.isdigit() else token
             for token in re.split(r'(\d+)', path.name)]
 
 
-class _TopicRecord(NamedTuple):
-    type: str
-    serialization_format: str
-    offered_qos: tuple[Qos, ...]
-    type_description_hash: str
-
-
 class BagReader:
-    """A rosbag2 bag (directory or lone ``.mcap`` file) opened for reading.
+    """A bag (directory or lone file; module docstring) opened for reading.
 
     Attributes:
         path: What was opened.
-        files: The ``.mcap`` files, in split order.
+        storage: ``mcap``, ``sqlite3`` or ``ros1``.
+        files: The storage files, in split order.
         metadata_version: ``metadata.yaml`` version, ``None`` without ``metadata.yaml``.
         topics: ``TopicInfo`` by topic name.
         message_count: Readable messages in all files.
         start_time_ns: Log time of the first message [ns].
         end_time_ns: Log time of the last message [ns].
-        recovered_files: Files that had no valid footer (read by recovery).
+        recovered_files: Files that had no valid footer or summary (read by recovery).
+        message_types: The bag's types (``deserialized`` uses them).
+
+    A ``metadata.yaml`` that does not parse or has a field of the wrong type is set aside
+    (``metadata_warning``) and the directory's storage files are read as if it were absent.
 
     Args:
-        path: Bag directory, its ``metadata.yaml``, or an ``.mcap`` file.
+        path: Bag directory, its ``metadata.yaml``, or an ``.mcap``, ``.db3`` or ``.bag`` file.
         allow_empty: Accept a bag without messages (else ``BagError``).
 
     Raises:
@@ -99,7 +108,11 @@ class BagReader:
     def __init__(self, path: 'str | os.PathLike[str]', *, allow_empty: bool = False) -> None:
         self.path = Path(path)
         self.metadata_version: Optional[int] = None
-        metadata: dict[str, _TopicRecord] = {}
+        self.storage = 'mcap'
+        self._metadata_damage = ''
+        self._skipped: list[SkippedRecord] = []
+        self._skipped_seen: set[tuple[str, int, bytes]] = set()
+        metadata: dict[str, TopicRecord] = {}
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag (file or directory does not exist)')
         if self.path.is_file() and self.path.name == METADATA_FILE:
@@ -107,19 +120,31 @@ class BagReader:
         if self.path.is_dir():
             metadata_file = self.path / METADATA_FILE
             if metadata_file.is_file():
-                file_names, metadata = self._read_metadata(metadata_file)
-                self.files = tuple(self._resolve_file(metadata_file, n) for n in file_names)
+                try:
+                    info = read_bag_metadata(self.path)
+                    self.metadata_version, self.storage = info.version, info.storage
+                    metadata = info.topics
+                    self.files = tuple(self._resolve_file(metadata_file, n)
+                                       for n in info.file_names)
+                except MetadataDamage as damage:  # as rosbag2's reindexing: the files alone
+                    self._metadata_damage = str(damage)
+                    self.files = self._found_files()
             else:
-                found = sorted(self.path.glob('*.mcap'), key=_split_order)
-                if not found:
-                    raise BagError(
-                        f'{self.path}: not a bag (no {METADATA_FILE} and no .mcap file)')
-                self.files = tuple(found)
-        elif self.path.suffix == '.mcap':
+                self.files = self._found_files()
+        elif self.path.suffix in STORAGES:
+            self.storage = STORAGES[self.path.suffix]
             self.files = (self.path,)
         else:
-            raise BagError(f'{self.path}: not a bag (expected a bag directory or an .mcap file)')
-        self._sources = [McapFileReader(f) for f in self.files]
+            raise BagError(f'{self.path}: not a bag (expected a bag directory, or an .mcap, '
+                           '.db3 or ROS 1 .bag file)')
+        self.message_types = MessageTypes(ros1=self.storage == 'ros1')
+        try:
+            self._sources = [self._open(f) for f in self.files]
+        except BagError as exc:
+            raise self._error(str(exc)) from None
+        for source in self._sources:
+            for channel in source.channels.values():
+                self.message_types.define(channel.type, channel.definition)
         self.recovered_files = tuple(s.path for s in self._sources if s.truncated)
         self.topics = self._merge_topics(metadata)
         self.message_count = sum(t.message_count for t in self.topics.values())
@@ -128,15 +153,43 @@ class BagReader:
         self.end_time_ns = max((s.end_ns for s in with_messages), default=0)
         if self.message_count == 0 and not allow_empty:
             if self.recovered_files:
-                raise BagError(
+                raise self._error(
                     f'{self.recovered_files[0]}: truncated MCAP file with no complete '
                     'message record (nothing readable)')
-            raise BagError(f'{self.path}: bag is empty (no messages)')
+            raise self._error(f'{self.path}: bag is empty (no messages)')
 
     @property
     def duration_ns(self) -> int:
         """Time from the first to the last message [ns]."""
         return self.end_time_ns - self.start_time_ns
+
+    @property
+    def skipped_records(self) -> tuple[SkippedRecord, ...]:
+        """Damaged records skipped so far: found on opening, and while reading messages."""
+        return tuple(r for s in self._sources for r in s.skipped) + tuple(self._skipped)
+
+    @property
+    def metadata_warning(self) -> str:
+        """Why ``metadata.yaml`` was not used and the storage files were read alone; or ``''``."""
+        if not self._metadata_damage:
+            return ''
+        return f'{self._metadata_damage}; read the storage files alone instead'
+
+    @property
+    def warning(self) -> str:
+        """One line on what was not read as recorded; ``''`` for an intact bag.
+
+        It joins ``metadata_warning`` and the records skipped so far, with the messages they
+        cost per topic (``storage.skipped_note``).
+        """
+        return '; '.join(part for part in (self.metadata_warning,
+                                           skipped_note(self.skipped_records)) if part)
+
+    def _error(self, message: str) -> BagError:
+        """``message`` as a ``BagError``, with why ``metadata.yaml`` could not help."""
+        if self._metadata_damage:
+            message += f' (and {self._metadata_damage})'
+        return BagError(message)
 
     def __enter__(self) -> 'BagReader':
         return self
@@ -145,46 +198,29 @@ class BagReader:
         return None
 
     def __repr__(self) -> str:
-        return (f'BagReader({str(self.path)!r}, files={len(self.files)}, '
-                f'topics={len(self.topics)}, messages={self.message_count})')
+        return (f'BagReader({str(self.path)!r}, storage={self.storage}, '
+                f'files={len(self.files)}, topics={len(self.topics)}, '
+                f'messages={self.message_count})')
 
-    def _read_metadata(self, metadata_file: Path
-                       ) -> tuple[list[str], dict[str, _TopicRecord]]:
-        info = load_metadata(self.path)
-        version = info.get('version')
-        if not isinstance(version, int) or isinstance(version, bool) \
-                or not 1 <= version <= _MAX_METADATA_VERSION:
-            raise BagError(f'{metadata_file}: unsupported metadata version {version!r} '
-                           f'(expected 1 to {_MAX_METADATA_VERSION})')
-        self.metadata_version = version
-        storage = info.get('storage_identifier', 'mcap') or 'mcap'
-        if storage != 'mcap':
-            raise BagError(f'{metadata_file}: storage {storage!r} is not supported '
-                           '(only mcap)')
-        compression = info.get('compression_format') or ''
-        if compression:
-            raise BagError(f'{metadata_file}: compressed bags ({compression}, mode '
-                           f'{info.get("compression_mode") or "?"}) are not supported')
-        names = info.get('relative_file_paths') or [
-            f.get('path') for f in (info.get('files') or []) if isinstance(f, Mapping)]
-        if not names or not all(isinstance(n, str) and n for n in names):
-            raise BagError(f'{metadata_file}: lists no storage file '
-                           '(relative_file_paths and files are empty)')
-        topics: dict[str, _TopicRecord] = {}
-        for entry in info.get('topics_with_message_count') or []:
-            topic = entry.get('topic_metadata') if isinstance(entry, Mapping) else None
-            if not isinstance(topic, Mapping) or not topic.get('name') \
-                    or not topic.get('type'):
-                raise BagError(f'{metadata_file}: a topics_with_message_count entry has no '
-                               'topic_metadata name and type')
-            name = str(topic['name'])
-            topics[name] = _TopicRecord(
-                normalize_type_name(str(topic['type'])),
-                str(topic.get('serialization_format') or 'cdr'),
-                parse_offered_qos(topic.get('offered_qos_profiles'),
-                                  f'{metadata_file}: topic {name}'),
-                str(topic.get('type_description_hash') or ''))
-        return list(names), topics
+    def _found_files(self) -> tuple[Path, ...]:
+        """A directory's storage files without ``metadata.yaml``: one storage, split order."""
+        for suffix, storage in STORAGES.items():
+            found = sorted(self.path.glob(f'*{suffix}'), key=_split_order)
+            if found:
+                self.storage = storage
+                return tuple(found)
+        if self._metadata_damage:
+            raise BagError(f'{self._metadata_damage}, and the bag has no .mcap, .db3 or .bag '
+                           'file to read instead')
+        raise BagError(f'{self.path}: not a bag (no {METADATA_FILE} and no .mcap, .db3 or '
+                       '.bag file)')
+
+    def _open(self, path: Path) -> StorageFile:
+        if self.storage == 'sqlite3':
+            return Sqlite3FileReader(path)
+        if self.storage == 'ros1':
+            return Ros1FileReader(path, self.message_types)
+        return McapFileReader(path)
 
     def _resolve_file(self, metadata_file: Path, name: str) -> Path:
         candidate = self.path / name
@@ -196,19 +232,17 @@ class BagReader:
             return fallback
         raise BagError(f'{metadata_file}: lists storage file {name}, which is missing')
 
-    def _merge_topics(self, metadata: Mapping[str, _TopicRecord]) -> dict[str, TopicInfo]:
+    def _merge_topics(self, metadata: Mapping[str, TopicRecord]) -> dict[str, TopicInfo]:
         counts: dict[str, int] = {}
-        from_files: dict[str, _TopicRecord] = {}
+        from_files: dict[str, TopicRecord] = {}
         for source in self._sources:
             for channel_id, channel in source.channels.items():
                 counts[channel.topic] = counts.get(channel.topic, 0) \
                     + source.counts.get(channel_id, 0)
                 if channel.topic not in from_files:
-                    from_files[channel.topic] = _TopicRecord(
-                        channel.type, channel.encoding or 'cdr',
-                        parse_offered_qos(channel.metadata.get('offered_qos_profiles'),
-                                          f'{source.path}: topic {channel.topic}'),
-                        channel.metadata.get('topic_type_hash', ''))
+                    from_files[channel.topic] = TopicRecord(
+                        channel.type, channel.serialization_format, channel.offered_qos,
+                        channel.type_description_hash)
         topics: dict[str, TopicInfo] = {}
         for name in [*metadata, *[n for n in from_files if n not in metadata]]:
             meta = metadata.get(name)
@@ -253,14 +287,14 @@ class BagReader:
 
     def messages(self, topics: Optional[Iterable[str]] = None,
                  start_ns: Optional[int] = None) -> Iterator[BagMessage]:
-        """Iterate messages in log time order across all files.
+        """Iterate messages in log time order across all files (data as CDR).
 
         Args:
             topics: Only these topics (with or without leading ``/``); ``None``: all.
             start_ns: Only messages logged at or after this time [ns].
 
         Raises:
-            BagError: A requested topic is not in the bag; a file is damaged.
+            BagError: A requested topic is not in the bag; a file is damaged beyond reading.
         """
         wanted = None if topics is None else set(self.require_topics(topics))
         streams = [s.messages(wanted, start_ns) for s in self._sources if s.message_count]
@@ -270,11 +304,25 @@ class BagReader:
 
     def deserialized(self, topics: Optional[Iterable[str]] = None
                      ) -> Iterator[tuple[BagMessage, Any]]:
-        """Iterate ``(BagMessage, rclpy message)`` pairs in time order (imports rclpy).
+        """Iterate ``(BagMessage, message)`` pairs in time order; no rclpy.
+
+        The messages are rosbags objects with the ROS message's field names (arrays as
+        numpy arrays). One that does not deserialise is skipped and added to
+        ``skipped_records``.
 
         Raises:
-            MissingMessageTypeError: A selected topic's type is not installed.
+            MissingMessageTypeError: A selected topic's type is not known.
+            BagError: As ``messages``.
         """
         for message in self.messages(topics):
-            yield message, deserialize(message.data, message.type)
-
+            type_name = message.type or self.topics[message.topic].type
+            try:
+                yield message, self.message_types.deserialize(message.data, type_name)
+            except MessageDataError as exc:
+                key = (message.topic, message.log_time_ns, message.data)
+                if key not in self._skipped_seen:  # once, however often it is read
+                    self._skipped_seen.add(key)
+                    self._skipped.append(SkippedRecord(
+                        self.path, None, f'message on {message.topic} logged at '
+                                         f'{message.log_time_ns} ns: {exc}',
+                        ((message.topic, 1),)))

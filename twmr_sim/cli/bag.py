@@ -48,10 +48,12 @@ def register(subparsers: Any) -> None:
     record.set_defaults(handler=_record)
 
     play = subparsers.add_parser(
-        'play', help='play a rosbag2 bag (MCAP) with its original timing',
-        description='Publish the messages of a rosbag2 bag directory or .mcap file on their '
-                    'topics with their original timing.')
-    play.add_argument('bag', type=Path, metavar='BAG', help='bag directory or .mcap file')
+        'play', help='play a bag (rosbag2 MCAP or sqlite3, ROS 1) with its original timing',
+        description='Publish the messages of a bag on their topics with their original '
+                    'timing: a rosbag2 bag directory (MCAP or sqlite3 storage), or an .mcap, '
+                    '.db3 or ROS 1 .bag file (its messages converted to CDR).')
+    play.add_argument('bag', type=Path, metavar='BAG',
+                      help='bag directory, or .mcap, .db3 or ROS 1 .bag file')
     play.add_argument('--rate', type=float, default=1.0, metavar='R',
                       help='speed factor (2.0: twice as fast)')
     play.add_argument('--loop', action='store_true', help='play again until Ctrl-C')
@@ -112,6 +114,7 @@ def _record(args: argparse.Namespace) -> int:
 def _play(args: argparse.Namespace) -> int:
     from twmr_sim.bag.player import PlayOptions
     from twmr_sim.bag.reader import BagReader
+    from twmr_sim.errors import BagError
 
     options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                           topics=tuple(args.topics or ()), remap=tuple(args.remap or ()),
@@ -133,9 +136,13 @@ def _play(args: argparse.Namespace) -> int:
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+    if stats.message_count == 0 and reader.skipped_records and not stats.stopped:
+        raise BagError(f'{reader.path}: nothing left to play ({reader.warning})')
     skipped = ''.join(f'; skipped {topic} ({kind} not installed)'
                       for topic, kind in stats.skipped.items())
     print(f'played {stats.message_count} messages on {len(stats.published)} topics in '
           f'{stats.wall_time_s:.3f} s ({stats.loops} pass{"es" if stats.loops != 1 else ""})'
           f'{skipped}', file=sys.stdout)
+    if reader.warning:
+        print(f'twmr play: warning: {reader.warning}', file=sys.stderr)
     return 0

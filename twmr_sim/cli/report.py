@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import sys
 from typing import Any
 
 from twmr_sim.analysis.replay import replay_check, replay_parameters
@@ -23,6 +24,8 @@ def handle_report(args: argparse.Namespace) -> int:
     write_report(data, out, recorded_wall_s(args.run))
     print(f'report of {data.source} ({len(data.timeseries)} steps, from {data.truth_topic}) '
           f'in {out}/report.md')
+    if data.warning:
+        print(f'twmr report: warning: {data.warning}', file=sys.stderr)
     return 0
 
 
@@ -30,6 +33,8 @@ def handle_replay_check(args: argparse.Namespace) -> int:
     """``twmr replay-check``: 0 when every recorded torque is reproduced exactly, else 1."""
     files = replay_parameters(args.run, args.config, scenario_overrides(args))
     check = replay_check(args.run, files, args.namespace)
+    if check.warning:
+        print(f'twmr replay-check: warning: {check.warning}', file=sys.stderr)
     if check.first is not None:  # a first mismatch
         t_ns, replayed, recorded = check.first
         print(f'replay-check: {check.mismatches} of {check.compared} torques differ (max '
