@@ -23,8 +23,32 @@ from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
 from twmr_control.core.trajectory.profile import build_profile, Limits
 
 
+class _Sampled:
+    """What a trajectory with accelerations derives from its ``sample_with_accel``."""
+
+    has_accel = True
+    profile: Any
+
+    def sample_with_accel(self, t: float) -> Tuple[ReferencePoint, ReferenceAccel]:
+        """R and its accelerations at t [s]."""
+        raise NotImplementedError
+
+    @property
+    def duration(self) -> float:
+        """Time from the start to the end of the profile [s]."""
+        return float(self.profile.duration)
+
+    def sample(self, t: float) -> ReferencePoint:
+        """R at t [s]: pose in odom [m, m, rad], v_r [m/s], ω_r [rad/s]."""
+        return self.sample_with_accel(t)[0]
+
+    def accel(self, t: float) -> ReferenceAccel:
+        """(v̇_r [m/s²], ω̇_r [rad/s²]) at t [s]."""
+        return self.sample_with_accel(t)[1]
+
+
 @dataclass(frozen=True)
-class TimedTrajectory:
+class TimedTrajectory(_Sampled):
     """``path`` from arc length ``start_s`` along the profile of ``limits``.
 
     Attributes:
@@ -44,8 +68,6 @@ class TimedTrajectory:
     profile: Any = field(init=False, compare=False, repr=False)
     _last: List[Any] = field(init=False, compare=False, repr=False)
 
-    has_accel = True
-
     def __post_init__(self) -> None:
         object.__setattr__(self, 'profile', build_profile(
             self.limits, lambda s: np.asarray(self.path.at(s).kappa), self.start_s,
@@ -56,11 +78,6 @@ class TimedTrajectory:
     def length(self) -> float:
         """Length of the path from ``start_s`` to its end [m]."""
         return self.path.length - self.start_s
-
-    @property
-    def duration(self) -> float:
-        """Time from the start to the end of the profile [s]."""
-        return float(self.profile.duration)
 
     def arc_length(self, t: float) -> float:
         """Arc length s of R on the path at t [s] [m]."""
@@ -78,14 +95,6 @@ class TimedTrajectory:
         accel = ReferenceAccel(dds, dkappa * ds * ds + kappa * dds)
         last[:] = (t, point, accel)
         return point, accel
-
-    def sample(self, t: float) -> ReferencePoint:
-        """R at t [s]: pose in odom [m, m, rad], v_r [m/s], ω_r [rad/s]."""
-        return self.sample_with_accel(t)[0]
-
-    def accel(self, t: float) -> ReferenceAccel:
-        """(v̇_r [m/s²], ω̇_r [rad/s²]) at t [s]."""
-        return self.sample_with_accel(t)[1]
 
     def poses(self, spacing: float = 0.05) -> List[Tuple[float, float, float]]:
         """Poses every ``spacing`` [m] from ``start_s`` and at the end, for nav_msgs/Path."""
@@ -122,7 +131,7 @@ def replan(reference: ReferencePoint, path: GeometricPath, limits: Limits,
 
 
 @dataclass(frozen=True)
-class NaturalTrajectory:
+class NaturalTrajectory(_Sampled):
     """A shape on its own time law: u(t) = σ(t)/max|p'|, σ along the profile of ``limits``.
 
     The benchmark timing of the tracking literature (u = Ω t): R is fastest where the
@@ -140,8 +149,6 @@ class NaturalTrajectory:
     _scale: float = field(init=False, compare=False, repr=False)
     _last: List[Any] = field(init=False, compare=False, repr=False)
 
-    has_accel = True
-
     def __post_init__(self) -> None:
         scale = self.path.peak_speed
         object.__setattr__(self, '_scale', scale)
@@ -153,11 +160,6 @@ class NaturalTrajectory:
     def length(self) -> float:
         """Length of the path [m]."""
         return self.path.length
-
-    @property
-    def duration(self) -> float:
-        """Time from the start to the end of the profile [s]."""
-        return float(self.profile.duration)
 
     def arc_length(self, t: float) -> float:
         """Arc length s of R on the path at t [s] [m]."""
@@ -180,14 +182,6 @@ class NaturalTrajectory:
         accel = ReferenceAccel(dv, dkappa * v * v + kappa * dv)
         last[:] = (t, point, accel)
         return point, accel
-
-    def sample(self, t: float) -> ReferencePoint:
-        """R at t [s]: pose in odom [m, m, rad], v_r [m/s], ω_r [rad/s]."""
-        return self.sample_with_accel(t)[0]
-
-    def accel(self, t: float) -> ReferenceAccel:
-        """(v̇_r [m/s²], ω̇_r [rad/s²]) at t [s]."""
-        return self.sample_with_accel(t)[1]
 
     def poses(self, spacing: float = 0.05) -> List[Tuple[float, float, float]]:
         """Poses every ``spacing`` [m] and at the end, for nav_msgs/Path."""
