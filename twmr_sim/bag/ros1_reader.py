@@ -34,7 +34,7 @@ from rosbags.rosbag1 import Reader, ReaderError
 from rosbags.rosbag1.reader import Header, read_bytes, read_uint32, RecordType
 
 from twmr_sim.bag.message_types import MessageDataError, MessageTypes, MissingMessageTypeError
-from twmr_sim.bag.storage import BagMessage, ChannelInfo, one_line, SkippedRecord
+from twmr_sim.bag.storage import BagMessage, ChannelInfo, check_magic, one_line, SkippedRecord
 from twmr_sim.errors import BagError
 
 __all__ = ['ROS1_MAGIC', 'Ros1FileReader']
@@ -93,15 +93,7 @@ class Ros1FileReader:
         self.skipped: list[SkippedRecord] = []
         self._skipped_seen: set[tuple[object, ...]] = set()
         self._types = types
-        try:
-            with path.open('rb') as stream:
-                magic = stream.read(len(ROS1_MAGIC))
-        except OSError as exc:
-            raise BagError(f'{path}: cannot be opened ({exc.strerror})') from None
-        if not magic:
-            raise BagError(f'{path}: file is empty (0 bytes)')
-        if magic != ROS1_MAGIC:
-            raise BagError(f'{path}: not a ROS 1 bag (expected #ROSBAG V2.0)')
+        check_magic(path, ROS1_MAGIC, 'a ROS 1 bag (expected #ROSBAG V2.0)')
         reader = Reader(_ClampedPath(path))
         try:
             reader.open()

@@ -17,7 +17,7 @@ from rosbags.rosbag2 import ReaderError
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from twmr_sim.bag.message_types import normalize_type_name
-from twmr_sim.bag.storage import BagMessage, ChannelInfo, one_line, SkippedRecord
+from twmr_sim.bag.storage import BagMessage, ChannelInfo, check_magic, one_line, SkippedRecord
 from twmr_sim.errors import BagError
 
 __all__ = ['SQLITE_MAGIC', 'Sqlite3FileReader']
@@ -44,15 +44,7 @@ class Sqlite3FileReader:
         self.path = path
         self.truncated = False
         self.skipped: list[SkippedRecord] = []
-        try:
-            with path.open('rb') as stream:
-                magic = stream.read(len(SQLITE_MAGIC))
-        except OSError as exc:
-            raise BagError(f'{path}: cannot be opened ({exc.strerror})') from None
-        if not magic:
-            raise BagError(f'{path}: file is empty (0 bytes)')
-        if magic != SQLITE_MAGIC:
-            raise BagError(f'{path}: not an SQLite 3 database (bad magic bytes)')
+        check_magic(path, SQLITE_MAGIC, 'an SQLite 3 database (bad magic bytes)')
         reader = Sqlite3Reader(path)
         try:
             reader.open()

@@ -12,6 +12,8 @@ from typing import Iterator, NamedTuple, Optional, Protocol, Sequence
 
 from rosbags.interfaces import MessageDefinition, MessageDefinitionFormat, Qos
 
+from twmr_sim.errors import BagError
+
 __all__ = ['NO_DEFINITION', 'BagMessage', 'ChannelInfo', 'SkippedRecord', 'StorageFile',
            'one_line', 'skipped_by_topic', 'skipped_note']
 
@@ -143,3 +145,25 @@ class StorageFile(Protocol):
         Raises:
             BagError: The file cannot be read on (a damage that ends the file's stream).
         """
+
+
+def check_magic(path: Path, magic: bytes, expected: str) -> None:
+    """Refuse a file that cannot be opened, is empty, or does not start with ``magic``.
+
+    Args:
+        path: The storage file.
+        magic: The bytes its format starts with.
+        expected: What the file should be, for the message (``an SQLite 3 database``).
+
+    Raises:
+        BagError: ``PATH: cannot be opened``, ``file is empty``, or ``not EXPECTED``.
+    """
+    try:
+        with path.open('rb') as stream:
+            head = stream.read(len(magic))
+    except OSError as exc:
+        raise BagError(f'{path}: cannot be opened ({exc.strerror})') from None
+    if not head:
+        raise BagError(f'{path}: file is empty (0 bytes)')
+    if head != magic:
+        raise BagError(f'{path}: not {expected}')
