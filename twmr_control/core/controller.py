@@ -39,8 +39,11 @@ from twmr_control.core.schema import FROM_CONFIG, group, Param, Schema
 from twmr_control.core.tracking import tracking_error, tracking_error_rate
 from twmr_control.core.trajectory import ReferencePoint
 
-LAWS = ('ismc', 'computed_torque', 'computed_torque_high_gain')
-SWITCHING = ('sign', 'sat', 'tanh')
+# The names ``control_step`` branches on, as module constants: a compiled copy of it (the
+# batch kernel of twmr_sim) replaces them, and a config's names, by integer codes.
+ISMC, COMPUTED_TORQUE, COMPUTED_TORQUE_HIGH_GAIN = LAWS = (
+    'ismc', 'computed_torque', 'computed_torque_high_gain')
+SIGN, SAT, TANH = SWITCHING = ('sign', 'sat', 'tanh')
 
 
 REFERENCE_SYNC = ('auto', 'exact', 'extrapolate')
@@ -277,13 +280,13 @@ def control_step(state: ControllerState, config: ControllerConfig, t: float,
     s2 = e_v2 + kv2 * state.integral2
 
     law = config.law
-    if law == 'ismc':                                  # Eq. 24
+    if law == ISMC:                                    # Eq. 24
         q1, q2 = gains.Q
         p1, p2 = gains.P
         switching = config.switching
-        if switching == 'sign':
+        if switching == SIGN:
             sw1, sw2 = xp.sign(s1), xp.sign(s2)
-        elif switching == 'sat':
+        elif switching == SAT:
             phi_b = config.boundary_layer
             sw1, sw2 = xp.clip(s1 / phi_b, -1.0, 1.0), xp.clip(s2 / phi_b, -1.0, 1.0)
         else:
@@ -291,7 +294,7 @@ def control_step(state: ControllerState, config: ControllerConfig, t: float,
             sw1, sw2 = xp.tanh(s1 / phi_b), xp.tanh(s2 / phi_b)
         u1 = q1 * s1 + p1 * sw1 + kv1 * e_v1
         u2 = q2 * s2 + p2 * sw2 + kv2 * e_v2
-    elif law == 'computed_torque':
+    elif law == COMPUTED_TORQUE:
         u1, u2 = kv1 * e_v1, kv2 * e_v2
     else:
         q1, q2 = gains.Q
