@@ -1,12 +1,15 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The plant math ``integrator.rk4_hold`` in its three uses, held together.
+"""The single run's math in its compiled uses, held together.
 
-Python floats (the single run) against numba's compiled lane loop (``twmr_sim.batch.kernels``,
-bit for bit) and against numpy arrays (``integrate_hold(..., xp=NUMPY)``, to 1e-12), for
-every disturbance kind, with and without wheel friction; its disturbance against
-``Disturbance.at`` through a textbook RK4; and the kernel's loading rules (numba missing or
-disabled, no writable cache folder).
+``integrator.rk4_hold``: Python floats (the single run) against numba's compiled lane loop
+(``twmr_sim.batch.kernels``, bit for bit) and against numpy arrays (``integrate_hold(...,
+xp=NUMPY)``, to 1e-12), for every disturbance kind, with and without wheel friction; its
+disturbance against ``Disturbance.at`` through a textbook RK4. The chunk kernel (controller,
+metrics and plant compiled into one loop) against ``run_offline``, sample by sample and bit
+for bit, for every law, switching function, limit and disturbance kind; threads and slices
+change no bit. The kernels' loading rules (numba missing or disabled, no writable cache
+folder, cache names).
 """
 from __future__ import annotations
 
@@ -16,10 +19,16 @@ import sys
 import numpy as np
 import pytest
 
+from twmr_control.core import controller
 from twmr_control.core.array_math import NUMPY, SCALAR
 from twmr_control.core.robot import RobotParameters
 from twmr_sim.batch import kernels
+from twmr_sim.batch.compiled import pack_chunk, simulate_compiled
+from twmr_sim.batch.engine import plant_steps
 from twmr_sim.batch.plant import plant_hold
+from twmr_sim.offline.runner import run_offline
+from twmr_sim.offline.scenario import Scenario
+from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS
 from twmr_sim.plant import integrator
 from twmr_sim.plant.disturbance import Disturbance, KINDS
 from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
@@ -214,3 +223,89 @@ def test_no_writable_cache_folder_compiles_without_cache(monkeypatch):
     with pytest.warns(RuntimeWarning, match='no writable cache folder.*NUMBA_CACHE_DIR'):
         compiled_square = kernels._jit(numba, square)
     assert compiled_square(3.0) == 9.0
+
+
+# --- the chunk kernel: controller, metrics and plant of a chunk in one compiled loop ------
+
+STRUCTURES = [
+    [],                                                    # the paper: ISMC, sign
+    ['controller_node.switching=tanh'],
+    ['controller_node.switching=sat'],
+    ['controller_node.torque_limit_nm=30.0', 'plant_node.torque_limit_nm=25.0'],
+    ['controller_node.law=computed_torque', 'plant_node.wheel_friction=0.05'],
+    ['controller_node.law=computed_torque_high_gain'],
+    ['plant_node.disturbance.kind=constant', 'plant_node.disturbance.offset=[0.2, -0.1]'],
+    ['plant_node.disturbance.kind=sinusoid', 'plant_node.disturbance.offset=[0.1, 0.0]',
+     'plant_node.disturbance.amplitude=[0.4, 0.3]', 'plant_node.disturbance.frequency_hz=0.7',
+     'plant_node.disturbance.phase_rad=1.0'],
+    ['plant_node.disturbance.kind=step', 'plant_node.disturbance.step=[0.3, -0.2]',
+     'plant_node.disturbance.step_time_s=1.005'],
+]
+# a second variant of each structure in the same chunk: other robot, gains and start
+OTHER = ['plant_node.robot.m_c=35.0', 'controller_node.model_scale.I_c=1.1',
+         'controller_node.gains.C1=8.0', 'controller_node.gains.Q=[12.0, 25.0]',
+         'plant_node.initial_pose.phi_deg=50.0']
+
+
+@pytest.fixture(scope='module')
+def chunk_kernel():
+    pytest.importorskip('numba')
+    kernel = kernels.chunk_kernel()
+    if kernel is None:
+        pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
+    return kernel
+
+
+@pytest.mark.parametrize('overrides', STRUCTURES)
+def test_chunk_kernel_follows_each_single_run_bit_for_bit(chunk_kernel, overrides):
+    """Sample by sample, each variant's state equals its run_offline row to the last bit."""
+    scenarios = [Scenario.load(overrides=overrides + extra, duration_s=3.0)
+                 for extra in ([], OTHER)]
+    singles = [run_offline(scenario).timeseries for scenario in scenarios]
+    columns = [TIMESERIES_COLUMNS.index(name) for name in ('x', 'y', 'phi', 'v', 'omega')]
+    chunk = pack_chunk(scenarios, *plant_steps(scenarios[0]))
+    for k in range(chunk.last + 1):
+        for lane, single in enumerate(singles):
+            assert np.array_equal(chunk.plant_state[:5, lane], single[k, columns]), (k, lane)
+        chunk_kernel(k, k + 1, *chunk)
+    assert np.all(chunk.failure == -1)
+    assert not np.array_equal(singles[0][-1], singles[1][-1])
+
+
+def test_parallel_kernel_and_slices_change_no_bit(chunk_kernel, monkeypatch):
+    scenarios = [Scenario.load(overrides=[f'controller_node.gains.C1={c1}',
+                                          f'plant_node.initial_pose.phi_deg={4 * c1}'],
+                               duration_s=11.0) for c1 in (6.0, 9.0, 12.0, 15.0, 18.0)]
+    steps = plant_steps(scenarios[0])
+    serial = simulate_compiled(chunk_kernel, scenarios, *steps)
+    monkeypatch.setattr('twmr_sim.batch.compiled.SLICE_STEPS', 7)
+    parallel = simulate_compiled(kernels.chunk_kernel(parallel=True), scenarios, *steps)
+    assert np.array_equal(serial[0], parallel[0]) and serial[2] == parallel[2]
+    assert all(m['error_rms_mm'] is not None for m in serial[2])
+
+
+def test_control_step_copy_compares_codes():
+    assert kernels._coded_names() == {'ISMC': 0, 'COMPUTED_TORQUE': 1, 'SIGN': 0, 'SAT': 1}
+    assert [kernels.STRUCTURE_CODES[name] for name in controller.LAWS] == [0, 1, 2]
+    assert [kernels.STRUCTURE_CODES[name] for name in controller.SWITCHING] == [0, 1, 2]
+
+
+def test_a_literal_law_name_in_control_step_is_refused(monkeypatch):
+    def control_step(state, config, t, measured, reference, xp):
+        return config.law == 'ismc'
+
+    monkeypatch.setattr(controller, 'control_step', control_step)
+    with pytest.raises(RuntimeError, match='literal.*ismc.*module constants'):
+        kernels._coded_names()
+
+
+def test_chunk_kernel_cache_is_named_after_its_sources(chunk_kernel):
+    digest = kernels._sources_digest([module.__file__ for module in kernels.KERNEL_SOURCES])
+    assert digest and chunk_kernel.py_func.__qualname__ == f'simulate_lanes_serial_{digest}'
+    assert kernels._sources_digest([integrator.__file__, '/nonexistent/plant.py']) is None
+
+
+def test_without_numba_there_is_no_chunk_kernel(fresh_loader, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'numba', None)
+    monkeypatch.setattr(kernels, '_chunk_kernels', {})
+    assert kernels.chunk_kernel() is None

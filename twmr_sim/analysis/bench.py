@@ -66,20 +66,29 @@ def bench_control_law(calls: int, repeats: int) -> List[Row]:
 def bench_batch(variants: int, duration_s: Optional[float], repeats: int) -> List[Row]:
     """The batch engine: ``twmr sweep config/sweeps/robustness.yaml`` on the default workers.
 
+    Both precisions, ``exact`` then ``fast``, after a small sweep that compiles the kernel
+    (or loads it from numba's cache), so that no figure holds the first run's compile.
+
     Args:
         variants: Variants of the sweep.
         duration_s: Simulated time of each [s]; None: the path's duration.
-        repeats: Sweeps measured.
+        repeats: Sweeps measured per precision.
     """
     from twmr_sim.sweep.throughput import bench_sweep
-    runs = [bench_sweep(variants, duration_s) for _ in range(repeats)]
-    first = runs[0]
-    label = (f"{first['variants']} variants × {first['duration_s']:g} s, "
-             f"{first['workers']} workers, plant kernel {first['plant_kernel']}")
-    return [summary_row(f'batch sweep ({label}): variants/s', 'variants/s',
-                        [r['variants_per_s'] for r in runs]),
-            summary_row(f'batch sweep ({label}): wall time', 's', [r['wall_s'] for r in runs],
-                        cpu_s=statistics.median(r['cpu_s'] for r in runs))]
+    bench_sweep(2, 0.1)
+    rows: List[Row] = []
+    for precision in ('exact', 'fast'):
+        runs = [bench_sweep(variants, duration_s, precision=precision) for _ in range(repeats)]
+        first = runs[0]
+        label = (f"{first['variants']} variants × {first['duration_s']:g} s, "
+                 f"{first['workers']} workers, plant kernel {first['plant_kernel']}, "
+                 f"{precision}")
+        rows += [summary_row(f'batch sweep ({label}): variants/s', 'variants/s',
+                             [r['variants_per_s'] for r in runs]),
+                 summary_row(f'batch sweep ({label}): wall time', 's',
+                             [r['wall_s'] for r in runs],
+                             cpu_s=statistics.median(r['cpu_s'] for r in runs))]
+    return rows
 
 
 # name → f(quick) → rows; ``--quick`` shortens every measurement (a smoke test)
@@ -95,7 +104,7 @@ BENCHES: Dict[str, Callable[[bool], List[Row]]] = {
     'latency': lambda quick: bench_latency(100 if quick else 1000),
     'recorder': lambda quick: bench_recorder(2000 if quick else 50000, 1 if quick else 3),
     'batch': lambda quick: bench_batch(20 if quick else 1000, 12.0 if quick else None,
-                                       1 if quick else 1),
+                                       1 if quick else 3),
 }
 
 

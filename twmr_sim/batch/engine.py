@@ -1,12 +1,16 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The batch engine: many variants of a scenario simulated together as numpy arrays.
+"""The batch engine: many variants of a scenario simulated together.
 
-Variants that share a ``batch_key`` are stacked along a leading batch dimension and
-advanced through the functions a single run uses (``control_step`` with ``xp=NUMPY``, the
-plant of ``twmr_sim.batch.plant``); each variant's outcome equals its ``run_offline`` run to
-rounding and does not depend on the batch it runs in. Variants with odometry faults run one
-by one through ``run_offline``.
+Variants that share a ``batch_key`` are simulated as a chunk: with numba, by one compiled
+kernel (``twmr_sim.batch.compiled``: the single run's ``control_step``, ``rk4_hold`` and the
+metrics' ``fold_sample`` compiled into one loop, variants spread over the cores); without,
+stacked along a leading batch dimension through the same functions on numpy arrays
+(``control_step`` with ``xp=NUMPY``, the plant of ``twmr_sim.batch.plant``). In the
+``exact`` precision each variant's outcome equals its ``run_offline`` run (to the last bit
+compiled, to rounding on numpy); ``fast`` integrates each control period in fewer RK4 steps
+(``plant_steps``). No outcome depends on the batch a variant runs in. Variants with odometry
+faults run one by one through ``run_offline``.
 """
 from __future__ import annotations
 
@@ -17,8 +21,10 @@ import numpy as np
 from twmr_control.core.array_math import NUMPY
 from twmr_control.core.controller import control_step, ControllerState, Measurement
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.time import NS_PER_S
-from twmr_control.core.validation import integer
+from twmr_control.core.validation import choice, integer
+from twmr_sim.batch import kernels
+from twmr_sim.batch.compiled import S_PER_NS, simulate_compiled, spread_over_threads
+from twmr_sim.batch.lanes import WATCHED
 from twmr_sim.batch.online_metrics import OnlineMetrics
 from twmr_sim.batch.plant import plant_hold
 from twmr_sim.batch.stacking import stack_controllers, stack_disturbances, stack_plant_coefficients
@@ -27,15 +33,14 @@ from twmr_sim.offline.scenario import Scenario
 from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS
 
 DEFAULT_CHUNK = 1000
-# Seconds per nanosecond, the literal 1e-9 exactly: multiplied, as ``Plant.t`` does, so that
-# the batch's sample times equal a single run's to the bit.
-S_PER_NS = 1.0 / NS_PER_S
-# Control samples folded into the online metrics at a time: 128 × 1000 variants × 8 B × 10
-# buffers ≈ 10 MB per chunk. Fixed, so that the order of every sum (and hence every bit of
-# the result) is independent of the chunk size.
+# exact: the scenario's plant steps, each variant equals its single run; fast: each control
+# period in as few RK4 steps as divide it and are at most FAST_STEP_NS long.
+PRECISIONS = ('exact', 'fast')
+FAST_STEP_NS = 10_000_000
+# Control samples the numpy path buffers between failure checks and metric updates: 128 ×
+# 1000 variants × 8 B × 10 buffers ≈ 10 MB per chunk (the metrics fold sample by sample, so
+# no bit depends on it).
 BLOCK_STEPS = 128
-# The buffered quantities a failure is looked for in, in this order.
-WATCHED = ('x', 'y', 'phi', 'v', 'omega', 'tau_r', 'tau_l')
 
 ProgressCallback = Callable[[float], None]
 
@@ -80,22 +85,53 @@ def batch_key(scenario: Scenario) -> Tuple[Any, ...]:
             controller.rate_hz)
 
 
+def plant_steps(scenario: Scenario, precision: str = 'exact') -> Tuple[int, int]:
+    """Return the RK4 step [ns] and the steps per control period that a batch takes.
+
+    Args:
+        scenario: the variant.
+        precision: ``exact``: the plant's own (``plant_node.rate_hz``); ``fast``: the fewest
+            that divide the period into steps of a whole number of plant steps and at most
+            ``FAST_STEP_NS`` (at the paper's 100 Hz control and 1 kHz plant, one 10 ms step).
+
+    Returns:
+        (step_ns, substeps) with step_ns · substeps = the control period.
+
+    Raises:
+        ParameterError: ``precision`` is not one of ``PRECISIONS``.
+    """
+    choice('precision', precision, PRECISIONS)
+    period_ns, step_ns = scenario.control_period_ns, scenario.plant.step_ns
+    substeps = period_ns // step_ns
+    if precision == 'fast':
+        substeps = next(count for count in range(1, substeps + 1)
+                        if substeps % count == 0 and period_ns // count <= FAST_STEP_NS)
+    return period_ns // substeps, substeps
+
+
 def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
-              progress: Optional[ProgressCallback] = None) -> List[VariantOutcome]:
+              progress: Optional[ProgressCallback] = None,
+              precision: str = 'exact') -> List[VariantOutcome]:
     """Simulate every scenario and return their outcomes, in the order given.
 
     Args:
         scenarios: one validated single-run scenario per variant.
         chunk_size: at most this many variants are simulated together; memory grows
-            linearly with it (about 40 kB per variant, buffers and temporaries included).
+            linearly with it (numpy path: about 40 kB per variant; compiled: under 1 kB).
         progress: called now and then with the amount of work just done, in variants
             (fractional: 500 variants a quarter through report 125 in all).
+        precision: ``exact`` or ``fast`` (``plant_steps``); variants with odometry faults
+            always run exact.
 
     Returns:
         One ``VariantOutcome`` per scenario. The outcome of a variant does not depend on
         which other variants it ran with, nor on ``chunk_size``.
+
+    Raises:
+        ParameterError: a bad ``chunk_size`` or ``precision``.
     """
     chunk_size = integer('chunk_size', chunk_size, minimum=1)
+    choice('precision', precision, PRECISIONS)
     groups: Dict[Tuple[Any, ...], List[int]] = {}
     outcomes: List[Optional[VariantOutcome]] = [None] * len(scenarios)
     for index, scenario in enumerate(scenarios):
@@ -109,7 +145,7 @@ def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
         for start in range(0, len(indices), chunk_size):
             part = indices[start:start + chunk_size]
             for index, outcome in zip(part, simulate_chunk([scenarios[i] for i in part],
-                                                           progress)):
+                                                           progress, precision)):
                 outcomes[index] = outcome
     return outcomes  # type: ignore[return-value]
 
@@ -148,24 +184,27 @@ def _zero_lanes(value: Any, lanes: np.ndarray) -> Any:
     return value
 
 
-def simulate_chunk(scenarios: Sequence[Scenario],
-                   progress: Optional[ProgressCallback] = None) -> List[VariantOutcome]:
+def simulate_chunk(scenarios: Sequence[Scenario], progress: Optional[ProgressCallback] = None,
+                   precision: str = 'exact') -> List[VariantOutcome]:
     """Simulate variants that share one ``batch_key`` together.
 
-    The loop of ``run_offline`` on arrays: sample at t = k·period, the controller's command
-    from the sampled state, then the plant holds it for one period. A variant is failed at
-    its first non-finite sample; its lanes are then held at finite values so that it cannot
-    disturb the others.
+    The loop of ``run_offline``: sample at t = k·period, the controller's command from the
+    sampled state, then the plant holds it for one period. A variant is failed at its first
+    non-finite sample. With numba, one compiled kernel runs the variants one by one (spread
+    over numba's threads when ``compiled.spread_over_threads``); without, they are stacked
+    as numpy arrays, and a failed variant's lanes are held at finite values so that it
+    cannot disturb the others.
 
     Args:
         scenarios: the variants, all of one ``batch_key``.
         progress: called with the work just done, in variants (fractional).
+        precision: ``exact`` or ``fast`` (``plant_steps``).
 
     Returns:
         One ``VariantOutcome`` per scenario, in order.
 
     Raises:
-        ParameterError: the scenarios differ in their ``batch_key``.
+        ParameterError: the scenarios differ in their ``batch_key``, or a bad ``precision``.
     """
     first = scenarios[0]
     distinct = len({batch_key(s) for s in scenarios})
@@ -173,13 +212,26 @@ def simulate_chunk(scenarios: Sequence[Scenario],
         raise ParameterError('simulate_chunk: expected variants of one batch_key (timing, '
                              'path, law, switching, torque limits, disturbance kind), got '
                              f'{distinct} distinct')
+    step_ns, substeps = plant_steps(first, precision)
+    kernel = kernels.chunk_kernel(parallel=spread_over_threads())
+    if kernel is None:
+        return _simulate_numpy(scenarios, step_ns, substeps, progress)
+    failure, failed_at, results = simulate_compiled(kernel, scenarios, step_ns, substeps,
+                                                    progress)
+    return [VariantOutcome(results[i]) if failure[i] < 0
+            else VariantOutcome(None, f'non-finite {WATCHED[failure[i]]}', float(failed_at[i]))
+            for i in range(len(scenarios))]
+
+
+def _simulate_numpy(scenarios: Sequence[Scenario], step_ns: int, substeps: int,
+                    progress: Optional[ProgressCallback]) -> List[VariantOutcome]:
+    """``simulate_chunk`` on numpy arrays: the variants stacked along a batch dimension."""
+    first = scenarios[0]
     size = len(scenarios)
     coefficients = stack_plant_coefficients(scenarios)
     config = stack_controllers(scenarios)
     disturbance = stack_disturbances(scenarios)
     period_ns = first.control_period_ns
-    step_ns = first.plant.step_ns
-    substeps = period_ns // step_ns
     step_s = step_ns * S_PER_NS
     steps = first.steps
     sample = first.trajectory.sample

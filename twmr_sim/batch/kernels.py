@@ -1,14 +1,23 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The batch plant's lane loop, compiled with numba when it is installed (optional).
+"""The batch engine's compiled code, by numba when it is installed (optional).
 
-``hold_lanes`` runs ``integrator.rk4_hold`` (the same source, compiled; not a second copy of
-the math) for each variant in turn; with the same expressions in the same order and no
-fast-math its results equal the Python float path of a single run to the last bit.
-``batch_hold`` compiles it on first use, or returns None when numba is not installed, fails
-to import, or is disabled (``NUMBA_DISABLE_JIT``, ``TWMR_NUMBA=0``); the batch engine then
-keeps its numpy plant. The machine code is cached (``cache=True``) in ``__pycache__``, or
-where numba's cache locators put it (``NUMBA_CACHE_DIR``), else compiled once per process.
+``chunk_kernel`` compiles ``lanes.simulate_lanes``, the whole loop of a chunk (controller,
+failure check, online metrics, plant), with its names bound to compiled copies of the
+single run's own functions: ``control_step`` (with ``tracking_error``,
+``tracking_error_rate``, ``wrap_angle``), ``integrator.rk4_hold``, ``fold_sample``. Compiled
+copies of the same source, with the same expressions in the same order and no fast-math,
+give the single run's results to the last bit: libm's ``cos``, ``sin``, ``tanh`` are what
+Python's ``math`` calls. ``control_step`` branches on the names of the law and the switching
+function; its copy compares integer codes instead (``STRUCTURE_CODES``), which is what lets
+it run in ~35 ns instead of ~95 ns with strings.
+
+``hold_lanes`` runs ``integrator.rk4_hold`` alone for each variant in turn (the plant of
+``twmr_sim.batch.plant``). ``batch_hold`` and ``chunk_kernel`` compile on first use, or
+return None when numba is not installed, fails to import, or is disabled
+(``NUMBA_DISABLE_JIT``, ``TWMR_NUMBA=0``); the batch engine then keeps its numpy path. The
+machine code is cached (``cache=True``) in ``__pycache__``, or where numba's cache locators
+put it (``NUMBA_CACHE_DIR``), else compiled once per process.
 """
 from __future__ import annotations
 
@@ -18,59 +27,39 @@ import math
 import os
 from pathlib import Path
 import types
-from typing import Any, Callable, NamedTuple, Optional
+from typing import Any, Callable, Dict, Optional, Sequence
 import warnings
 
 import numpy as np
 
+from twmr_control.core import array_math, controller, tracking
+from twmr_control.core.array_math import ScalarMath
+from twmr_sim.batch import lanes, online_metrics
+from twmr_sim.batch.lanes import LaneCoefficients, LaneDisturbance
+from twmr_sim.offline import metrics
 from twmr_sim.plant import integrator
 from twmr_sim.plant.dynamics import PlantCoefficients
 from twmr_sim.plant.integrator import CodedDisturbance
+
+__all__ = ['batch_hold', 'chunk_kernel', 'hold_lanes', 'LaneCoefficients', 'LaneDisturbance',
+           'STRUCTURE_CODES']
+
+# The law and switching names ``control_step`` compares with, and their codes in the
+# compiled copy (law names and switching names are distinct).
+STRUCTURE_CODES: Dict[str, int] = {
+    **{name: code for code, name in enumerate(controller.LAWS)},
+    **{name: code for code, name in enumerate(controller.SWITCHING)}}
+# Every file whose code or constants the chunk kernel holds: its cache entry is named after
+# their content (numba only notices edits of the file that defines the cached function).
+KERNEL_SOURCES = (integrator, controller, tracking, array_math, online_metrics, metrics,
+                  lanes)
 
 # The compiled integrator.rk4_hold; hold_lanes' numba global, set before hold_lanes compiles.
 _rk4_hold: Any = None
 _kernel: Optional[Callable[..., None]] = None
 _loaded = False
-
-
-class LaneCoefficients(NamedTuple):
-    """The variants' ``PlantCoefficients`` packed as ``hold_lanes`` takes them.
-
-    Attributes:
-        A: (4, N) float64, the entries of the 2×2 ``A`` row-major as rows.
-        C: (4, N) float64, ``C`` likewise.
-        F: (4, N) float64, ``F`` likewise.
-        b: (N,) float64 [m].
-        r: (N,) float64 [m].
-    """
-
-    A: np.ndarray
-    C: np.ndarray
-    F: np.ndarray
-    b: np.ndarray
-    r: np.ndarray
-
-
-class LaneDisturbance(NamedTuple):
-    """The variants' ``CodedDisturbance`` of one kind packed as ``hold_lanes`` takes it.
-
-    Attributes:
-        code: ``integrator.DISTURBANCE_CODES`` of the shared kind.
-        offset: (2, N) float64 [m/s², rad/s²].
-        amplitude: (2, N) float64 [m/s², rad/s²].
-        frequency_hz: (N,) float64 [Hz].
-        phase_rad: (N,) float64 [rad].
-        step: (2, N) float64 [m/s², rad/s²].
-        step_time_s: (N,) float64 [s].
-    """
-
-    code: int
-    offset: np.ndarray
-    amplitude: np.ndarray
-    frequency_hz: np.ndarray
-    phase_rad: np.ndarray
-    step: np.ndarray
-    step_time_s: np.ndarray
+# chunk_kernel's dispatchers, by ``parallel``
+_chunk_kernels: Dict[bool, Optional[Callable[..., None]]] = {}
 
 
 def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
@@ -159,26 +148,117 @@ def _compile() -> Optional[Callable[..., None]]:
     return _jit(numba, lanes)
 
 
-def _jit(numba: Any, function: Callable[..., Any]) -> Callable[..., Any]:
+def _jit(numba: Any, function: Callable[..., Any], parallel: bool = False
+         ) -> Callable[..., Any]:
     """Return ``numba.njit(cache=True)(function)``, uncached when there is nowhere to cache.
 
     Args:
         numba: the numba module.
         function: the function to compile.
+        parallel: compile its ``prange`` loops for numba's threads.
 
     Returns:
         The compiled dispatcher.
     """
     try:
-        compiled: Callable[..., Any] = numba.njit(cache=True)(function)
+        compiled: Callable[..., Any] = numba.njit(cache=True, parallel=parallel)(function)
     except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
         # one message for every function, so that Python shows it once per process
         warnings.warn(f'twmr_sim.batch.kernels: numba finds no writable cache folder for '
                       f'{Path(integrator.__file__).parent}; the batch plant is compiled anew in '
                       'every process (a few seconds). Set NUMBA_CACHE_DIR to a writable '
                       'folder to keep it.', RuntimeWarning)
-        compiled = numba.njit(cache=False)(function)
+        compiled = numba.njit(cache=False, parallel=parallel)(function)
     return compiled
+
+
+def chunk_kernel(parallel: bool = False) -> Optional[Callable[..., None]]:
+    """Return ``lanes.simulate_lanes`` compiled, or None when numba is unavailable or disabled.
+
+    Compiled (or loaded from numba's cache) once per process and ``parallel``, on the first
+    call; the first compile takes ~10 s.
+
+    Args:
+        parallel: spread the variants over numba's threads (``prange``); else one thread.
+
+    Returns:
+        The compiled ``simulate_lanes``, or None (when ``batch_hold`` is None).
+    """
+    if batch_hold() is None:
+        return None
+    if parallel not in _chunk_kernels:
+        import numba
+        _chunk_kernels[parallel] = _compile_chunk(numba, parallel)
+    return _chunk_kernels[parallel]
+
+
+def _function(function: Callable[..., Any], **names: Any) -> Any:
+    """Return a copy of ``function`` that sees ``names`` in place of its module's globals.
+
+    Defaults are dropped: the compiled callers pass every argument.
+    """
+    code = function.__code__
+    return types.FunctionType(code, {**function.__globals__, **names}, code.co_name)
+
+
+def _recompiled(numba: Any, function: Callable[..., Any], **names: Any) -> Any:
+    """Return ``function`` compiled by numba, with ``names`` bound as in ``_function``."""
+    return numba.njit(cache=False)(_function(function, **names))
+
+
+def _coded_names() -> Dict[str, int]:
+    """Return controller's constants that name a law or switching function, as codes.
+
+    Raises:
+        RuntimeError: ``control_step`` compares with such a name as a literal, which its
+            compiled copy could not replace by a code.
+    """
+    code = controller.control_step.__code__
+    literals = sorted(value for value in code.co_consts
+                      if isinstance(value, str) and value in STRUCTURE_CODES)
+    if literals:
+        raise RuntimeError('twmr_sim.batch.kernels: control_step compares with the literal(s) '
+                           f'{", ".join(literals)}; expected the module constants (ISMC, SIGN, '
+                           '...) that the compiled copy replaces by codes')
+    found = {name: getattr(controller, name, None) for name in code.co_names}
+    return {name: STRUCTURE_CODES[value] for name, value in found.items()
+            if isinstance(value, str) and value in STRUCTURE_CODES}
+
+
+def _compile_chunk(numba: Any, parallel: bool) -> Callable[..., None]:
+    """Compile ``lanes.simulate_lanes`` with the single run's functions compiled into it.
+
+    Args:
+        numba: the numba module.
+        parallel: ``lane_range`` is ``numba.prange`` (else ``range``).
+
+    Returns:
+        The dispatcher; cached under a name carrying a digest of ``KERNEL_SOURCES``.
+    """
+    lane_math = types.ModuleType('twmr_sim.batch.kernels.lane_math')
+    # libm's functions, as Python's math; fmod from numpy (numba has no math.fmod): fmod is
+    # exact, so every correct implementation gives the same bits
+    for name, value in (('cos', math.cos), ('sin', math.sin), ('tanh', math.tanh),
+                        ('fabs', math.fabs), ('hypot', math.hypot), ('fmod', np.fmod)):
+        setattr(lane_math, name, value)
+    for name in ('sign', 'clip', 'where'):   # SCALAR's own, compiled
+        setattr(lane_math, name, numba.njit(cache=False)(getattr(ScalarMath, name)))
+    wrap_angle = _recompiled(numba, array_math.wrap_angle)
+    step = _recompiled(
+        numba, controller.control_step,
+        tracking_error=_recompiled(numba, tracking.tracking_error, wrap_angle=wrap_angle),
+        tracking_error_rate=_recompiled(numba, tracking.tracking_error_rate), **_coded_names())
+    fold = _recompiled(numba, online_metrics.fold_sample,
+                       _settle=_recompiled(numba, online_metrics._settle))
+    kernel = _function(lanes.simulate_lanes, control_step=step, fold_sample=fold,
+                       rk4_hold=_recompiled(numba, integrator.rk4_hold),
+                       first_non_finite=_recompiled(numba, lanes.first_non_finite),
+                       LANE_MATH=lane_math, lane_range=numba.prange if parallel else range)
+    digest = _sources_digest([module.__file__ for module in KERNEL_SOURCES])
+    if digest is None:
+        return numba.njit(cache=False, parallel=parallel)(kernel)  # type: ignore[no-any-return]
+    kernel.__qualname__ = f'simulate_lanes_{"parallel" if parallel else "serial"}_{digest}'
+    return _jit(numba, kernel, parallel)
 
 
 def _source_digest(path: Optional[str]) -> Optional[str]:
@@ -194,3 +274,22 @@ def _source_digest(path: Optional[str]) -> Optional[str]:
         return hashlib.sha256(Path(str(path)).read_bytes()).hexdigest()[:16]
     except OSError:
         return None
+
+
+def _sources_digest(paths: Sequence[Optional[str]]) -> Optional[str]:
+    """Return a short hash of the files at ``paths``, together.
+
+    Args:
+        paths: the files.
+
+    Returns:
+        16 hex digits of the sha256 of their contents in order, or None when one cannot be
+        read.
+    """
+    digest = hashlib.sha256()
+    for path in paths:
+        try:
+            digest.update(Path(str(path)).read_bytes())
+        except OSError:
+            return None
+    return digest.hexdigest()[:16]

@@ -1,31 +1,138 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""Tracking metrics of a batch of runs, folded in a window of samples at a time."""
+"""Tracking metrics of a batch of runs, folded in one sample at a time.
+
+``fold_sample`` is the one definition: ``OnlineMetrics`` calls it on numpy arrays of the
+batch's variants, the compiled chunk kernel (``twmr_sim.batch.kernels``) on one variant's
+floats, with its sums in a record of ``SUMS_DTYPE``. ``lane_metrics`` turns the sums into
+``compute_metrics``' dicts.
+"""
 from __future__ import annotations
 
 import math
-from typing import Any, cast, Dict, List, Optional, Tuple
+from typing import Any, Dict, List, Optional
 
 import numpy as np
 
-from twmr_control.core.array_math import NUMPY
+from twmr_control.core.array_math import NumpyMath, ScalarMath
 from twmr_control.core.tracking import tracking_error
 from twmr_sim.offline.metrics import SETTLING_BANDS, STEADY_AFTER_S
 
+# What ``fold_sample`` keeps per run, all float64 (counts and flags too, so that one record
+# holds them): counts, first and last times, peaks, running sums of squares, per settling
+# band the time after the last violation and whether the last sample violated it, a
+# shifted running mean and sum of squared deviations of v (Welford), the torques' total
+# variation over the steady window with the last torques.
+SUMS_FIELDS = (
+    'samples', 't_first', 't_last', 'v_peak', 'torque_peak_r', 'torque_peak_l',
+    'torque_square_r', 'torque_square_l', 'settled_at_1', 'pending_1', 'settled_at_2',
+    'pending_2', 'steady_samples', 'steady_t_first', 'steady_t_last', 'distance_square',
+    'distance_max', 'heading_square', 'v_sum', 'v_shift', 'v_mean', 'v_m2', 'torque_tv_r',
+    'torque_tv_l', 'last_tau_r', 'last_tau_l')
+SUMS_DTYPE = np.dtype([(name, np.float64) for name in SUMS_FIELDS])
+# The two bands of ``SETTLING_BANDS`` as (position [m], heading [rad]) pairs, in its order.
+(BAND_1, BAND_2) = tuple(SETTLING_BANDS.values())
 
-def _running_sum(values: np.ndarray, axis: int = 0) -> np.ndarray:
-    """Return the sum over ``axis``, added strictly in order (``add.accumulate``).
 
-    numpy's ``sum`` may pair terms differently for different batch sizes; this never does.
+class MetricsMath(NumpyMath):
+    """``NUMPY`` with the ``hypot`` that ``fold_sample`` takes from its namespace."""
+
+    hypot = staticmethod(np.hypot)
+
+
+class ScalarMetricsMath(ScalarMath):
+    """``SCALAR`` with ``hypot``: ``fold_sample`` on one run's floats."""
+
+    hypot = staticmethod(math.hypot)
+
+
+METRICS_NUMPY = MetricsMath()
+METRICS_SCALAR = ScalarMetricsMath()
+
+
+def empty_sums(size: int) -> np.ndarray:
+    """Return ``size`` runs' sums before their first sample.
 
     Args:
-        values: the terms.
-        axis: the axis summed over.
+        size: number of runs.
 
     Returns:
-        ``values`` summed over ``axis``.
+        A (size,) array of ``SUMS_DTYPE``; ``distance_max`` is −inf, everything else 0.
     """
-    return cast(np.ndarray, np.take(np.add.accumulate(values, axis=axis), -1, axis=axis))
+    sums = np.zeros(size, dtype=SUMS_DTYPE)
+    sums['distance_max'] = -np.inf
+    return sums
+
+
+def _settle(settled_at: Any, pending: Any, t: float, inside: Any, xp: Any) -> Any:
+    """Return the settling time after a sample: ``t`` on entering the band after a violation."""
+    return xp.where(pending * inside, t, settled_at)
+
+
+def fold_sample(sums: Any, t: float, v: Any, tau_r: Any, tau_l: Any, e1: Any, e2: Any,
+                e3: Any, xp: Any) -> None:
+    """Fold one sample into ``sums``, in time order (updates its attributes).
+
+    The steady window is t > ``STEADY_AFTER_S``, as in ``compute_metrics``; every sum adds
+    its terms strictly in time order, so a run's sums do not depend on its batch.
+
+    Args:
+        sums: attributes named ``SUMS_FIELDS``: a record of ``SUMS_DTYPE`` (one run) or an
+            object of (N,) arrays (a batch; counts and times may be shared floats).
+        t: sample time [s].
+        v: true forward speed [m/s].
+        tau_r: commanded right wheel torque [N·m].
+        tau_l: commanded left wheel torque [N·m].
+        e1: along-track error of the true pose [m].
+        e2: cross-track error [m].
+        e3: heading error [rad].
+        xp: ``METRICS_SCALAR`` or ``METRICS_NUMPY`` (or their compiled namespace).
+    """
+    if sums.samples == 0:
+        sums.t_first = t
+        sums.settled_at_1 = t
+        sums.settled_at_2 = t
+    sums.samples = sums.samples + 1
+    sums.t_last = t
+    speed = xp.fabs(v)
+    sums.v_peak = xp.where(speed > sums.v_peak, speed, sums.v_peak)
+    torque_r, torque_l = xp.fabs(tau_r), xp.fabs(tau_l)
+    sums.torque_peak_r = xp.where(torque_r > sums.torque_peak_r, torque_r, sums.torque_peak_r)
+    sums.torque_peak_l = xp.where(torque_l > sums.torque_peak_l, torque_l, sums.torque_peak_l)
+    sums.torque_square_r = sums.torque_square_r + tau_r * tau_r
+    sums.torque_square_l = sums.torque_square_l + tau_l * tau_l
+    abs_e1, abs_e2, abs_e3 = xp.fabs(e1), xp.fabs(e2), xp.fabs(e3)
+    # the settling time is the sample after the last violation (compute_metrics)
+    position, heading = BAND_1
+    inside = (abs_e1 < position) * (abs_e2 < position) * (abs_e3 < heading)
+    sums.settled_at_1 = _settle(sums.settled_at_1, sums.pending_1, t, inside, xp)
+    sums.pending_1 = inside == 0
+    position, heading = BAND_2
+    inside = (abs_e1 < position) * (abs_e2 < position) * (abs_e3 < heading)
+    sums.settled_at_2 = _settle(sums.settled_at_2, sums.pending_2, t, inside, xp)
+    sums.pending_2 = inside == 0
+    if t <= STEADY_AFTER_S:
+        return
+    if sums.steady_samples == 0:
+        sums.steady_t_first = t
+        # v is ~5e6 times its std with a boundary layer: deviations from the first steady v
+        # keep the rounding of the mean far below the std
+        sums.v_shift = v
+        sums.last_tau_r, sums.last_tau_l = tau_r, tau_l
+    sums.steady_samples = sums.steady_samples + 1
+    sums.steady_t_last = t
+    distance = xp.hypot(e1, e2)
+    sums.distance_square = sums.distance_square + distance * distance
+    sums.distance_max = xp.where(distance > sums.distance_max, distance, sums.distance_max)
+    sums.heading_square = sums.heading_square + e3 * e3
+    sums.v_sum = sums.v_sum + v
+    deviation = v - sums.v_shift
+    delta = deviation - sums.v_mean
+    sums.v_mean = sums.v_mean + delta / sums.steady_samples
+    sums.v_m2 = sums.v_m2 + delta * (deviation - sums.v_mean)
+    sums.torque_tv_r = sums.torque_tv_r + xp.fabs(tau_r - sums.last_tau_r)
+    sums.torque_tv_l = sums.torque_tv_l + xp.fabs(tau_l - sums.last_tau_l)
+    sums.last_tau_r, sums.last_tau_l = tau_r, tau_l
 
 
 def _or_none(value: float) -> Optional[float]:
@@ -33,14 +140,77 @@ def _or_none(value: float) -> Optional[float]:
     return float(value) if math.isfinite(value) else None
 
 
+def lane_metrics(sums: np.ndarray) -> List[Dict[str, Any]]:
+    """Return each run's metrics from its sums.
+
+    Args:
+        sums: (N,) array of ``SUMS_DTYPE``.
+
+    Returns:
+        One dict per run, with the keys and conventions of ``compute_metrics``;
+        ``wall_s`` and ``real_time_factor`` are None.
+    """
+    samples, steady = sums['samples'], sums['steady_samples']
+    with np.errstate(all='ignore'):
+        torque_rms = np.sqrt(np.stack([sums['torque_square_r'], sums['torque_square_l']])
+                             / samples)
+        error_rms = 1e3 * np.sqrt(sums['distance_square'] / steady)
+        error_max = 1e3 * sums['distance_max']
+        heading_rms = np.degrees(np.sqrt(sums['heading_square'] / steady))
+        v_mean = 1e3 * (sums['v_sum'] / steady)
+        v_std = 1e3 * np.sqrt(sums['v_m2'] / steady)
+        span = np.where(steady > 1, sums['steady_t_last'] - sums['steady_t_first'], 0.0)
+        tv = np.where(span > 0, np.stack([sums['torque_tv_r'], sums['torque_tv_l']]) / span,
+                      np.nan)
+        v_peak = 1e3 * sums['v_peak']
+    duration = np.where(samples > 0, sums['t_last'] - sums['t_first'], 0.0)
+    results = []
+    for i in range(sums.size):
+        has_steady = bool(steady[i] > 0)
+        settling = {name: (None if sums[pending][i] else float(sums[settled][i]))
+                    for name, settled, pending in zip(SETTLING_BANDS,
+                                                      ('settled_at_1', 'settled_at_2'),
+                                                      ('pending_1', 'pending_2'))}
+        results.append({
+            'settling_time_s': settling,
+            'error_rms_mm': _or_none(error_rms[i]) if has_steady else None,
+            'error_max_mm': _or_none(error_max[i]) if has_steady else None,
+            'heading_error_rms_deg': _or_none(heading_rms[i]) if has_steady else None,
+            'v_mean_mm_s': _or_none(v_mean[i]) if has_steady else None,
+            'v_std_mm_s': _or_none(v_std[i]) if has_steady else None,
+            'v_peak_mm_s': _or_none(v_peak[i]) if samples[i] else None,
+            'torque_peak_nm': [float(sums['torque_peak_r'][i]),
+                               float(sums['torque_peak_l'][i])],
+            'torque_rms_nm': [float(torque_rms[0, i]), float(torque_rms[1, i])],
+            'torque_tv_nm_s': [_or_none(tv[0, i]), _or_none(tv[1, i])],
+            'duration_s': float(duration[i]),
+            'wall_s': None,
+            'real_time_factor': None,
+        })
+    return results
+
+
+class _BatchSums:
+    """``fold_sample``'s sums of a batch: an attribute per field, (N,) arrays or floats."""
+
+    def __init__(self, size: int) -> None:
+        for name, value in zip(SUMS_FIELDS, empty_sums(1)[0]):
+            setattr(self, name, float(value))
+        self.size = size
+
+    def as_array(self) -> np.ndarray:
+        """Return the sums as an (N,) array of ``SUMS_DTYPE``."""
+        sums = np.empty(self.size, dtype=SUMS_DTYPE)
+        for name in SUMS_FIELDS:
+            sums[name] = getattr(self, name)
+        return sums
+
+
 class OnlineMetrics:
     """``compute_metrics`` for a batch of runs, fed a window of samples at a time.
 
-    Keeps O(batch) numbers: counts, running sums of squares, maxima, a pairwise-combined
-    mean and variance of v (Chan et al., shifted by the first steady v), total variation
-    with the last torques, and per settling band the time after the last violation.
-    Samples must come in time order; the steady window is t > ``STEADY_AFTER_S``, as in
-    ``compute_metrics``.
+    Keeps O(batch) numbers (``SUMS_FIELDS``), folded in by ``fold_sample`` sample by
+    sample. Samples must come in time order.
     """
 
     def __init__(self, size: int) -> None:
@@ -50,34 +220,11 @@ class OnlineMetrics:
             size: number of runs in the batch.
         """
         self.size = size
-        zeros = np.zeros(size)
-        self.samples = 0
-        self.t_first: Optional[float] = None
-        self.t_last = math.nan
-        self.v_peak = zeros.copy()
-        self.torque_peak = np.zeros((2, size))
-        self.torque_square_sum = np.zeros((2, size))
-        self.settled_at = {name: np.full(size, np.nan) for name in SETTLING_BANDS}
-        self.pending = {name: np.zeros(size, dtype=bool) for name in SETTLING_BANDS}
-        self.steady_samples = 0
-        self.steady_t_first = math.nan
-        self.steady_t_last = math.nan
-        self.distance_square_sum = zeros.copy()
-        self.distance_max = np.full(size, -np.inf)
-        self.heading_square_sum = zeros.copy()
-        self.v_sum = zeros.copy()
-        # Running mean and sum of squared deviations of v − v_shift, v_shift the first steady
-        # v: v is ~5e6 times its std with a boundary layer, and unshifted block means would
-        # carry rounding errors of that order relative to the std.
-        self.v_shift: Optional[np.ndarray] = None
-        self.v_mean = zeros.copy()
-        self.v_m2 = zeros.copy()
-        self.torque_variation = np.zeros((2, size))
-        self.last_torque: Optional[np.ndarray] = None
+        self._sums = _BatchSums(size)
 
     def update(self, t: Any, x: Any, y: Any, phi: Any, v: Any, x_r: Any, y_r: Any,
                phi_r: Any, tau_r: Any, tau_l: Any,
-               errors: Optional[Tuple[Any, Any, Any]] = None) -> None:
+               errors: Optional[Any] = None) -> None:
         """Fold in a window of samples, in time order.
 
         Args:
@@ -96,74 +243,20 @@ class OnlineMetrics:
                 poses.
         """
         t = np.asarray(t, dtype=float)
-        if t.size == 0:
-            return
 
         def column(values: Any) -> np.ndarray:
-            return np.asarray(values, dtype=float).reshape(t.size, -1)
+            # a copy: the sums keep some rows (the first steady v, the last torques)
+            return np.array(values, dtype=float).reshape(t.size, -1)
 
         v, tau_r, tau_l = column(v), column(tau_r), column(tau_l)
         if errors is None:
             e1, e2, e3 = tracking_error(column(x), column(y), column(phi), column(x_r),
-                                        column(y_r), column(phi_r), NUMPY)
+                                        column(y_r), column(phi_r), METRICS_NUMPY)
         else:
             e1, e2, e3 = (column(error) for error in errors)
-        torques = np.stack([tau_r, tau_l])                 # (wheel, row, variant)
-        if self.t_first is None:
-            self.t_first = float(t[0])
-            for settled in self.settled_at.values():
-                settled[:] = t[0]
-        self.t_last = float(t[-1])
-        self.samples += t.size
-        self.v_peak = np.maximum(self.v_peak, np.max(np.abs(v), axis=0))
-        self.torque_peak = np.maximum(self.torque_peak, np.max(np.abs(torques), axis=1))
-        self.torque_square_sum += _running_sum(torques ** 2, axis=1)
-
-        last_row = t.size - 1
-        for name, (position_band, heading_band) in SETTLING_BANDS.items():
-            outside = ~((np.abs(e1) < position_band) & (np.abs(e2) < position_band)
-                        & (np.abs(e3) < heading_band))
-            violated = outside.any(axis=0)
-            last = last_row - np.argmax(outside[::-1], axis=0)
-            after_last = t[np.minimum(last + 1, last_row)]
-            pending = self.pending[name]
-            # the settling time is the sample after the last violation, which may be the
-            # first sample of the next window
-            self.settled_at[name] = np.where(violated, after_last,
-                                             np.where(pending, t[0], self.settled_at[name]))
-            self.pending[name] = violated & (last == last_row)
-
-        steady = t > STEADY_AFTER_S
-        if not steady.any():
-            return
-        start = int(np.argmax(steady))   # t increases, so the steady rows are a suffix
-        count = t.size - start
-        distance = np.hypot(e1[start:], e2[start:])
-        self.distance_square_sum += _running_sum(distance ** 2)
-        self.distance_max = np.maximum(self.distance_max, np.max(distance, axis=0))
-        self.heading_square_sum += _running_sum(e3[start:] ** 2)
-        v_steady = v[start:]
-        self.v_sum += _running_sum(v_steady)
-        if self.v_shift is None:
-            self.v_shift = v_steady[0].copy()
-        deviation = v_steady - self.v_shift
-        block_mean = _running_sum(deviation) / count
-        block_m2 = _running_sum((deviation - block_mean) ** 2)
-        total = self.steady_samples + count
-        delta = block_mean - self.v_mean
-        self.v_mean = self.v_mean + delta * (count / total)
-        self.v_m2 = self.v_m2 + block_m2 + delta ** 2 * (self.steady_samples * count / total)
-        steady_torques = torques[:, start:]
-        if self.last_torque is not None:
-            self.torque_variation += np.abs(steady_torques[:, 0] - self.last_torque)
-        if count > 1:
-            self.torque_variation += _running_sum(np.abs(np.diff(steady_torques, axis=1)),
-                                                  axis=1)
-        self.last_torque = steady_torques[:, -1].copy()
-        if self.steady_samples == 0:
-            self.steady_t_first = float(t[start])
-        self.steady_t_last = float(t[-1])
-        self.steady_samples = total
+        for row in range(t.size):
+            fold_sample(self._sums, float(t[row]), v[row], tau_r[row], tau_l[row], e1[row],
+                        e2[row], e3[row], METRICS_NUMPY)
 
     def results(self) -> List[Dict[str, Any]]:
         """Return the metrics of each run.
@@ -172,40 +265,4 @@ class OnlineMetrics:
             One dict per run, with the keys and conventions of ``compute_metrics``;
             ``wall_s`` and ``real_time_factor`` are None.
         """
-        n = self.samples
-        steady = self.steady_samples
-        span = self.steady_t_last - self.steady_t_first if steady > 1 else 0.0
-        duration = self.t_last - self.t_first if self.t_first is not None else 0.0
-        with np.errstate(all='ignore'):
-            torque_rms = np.sqrt(self.torque_square_sum / n)
-            if steady:
-                error_rms = 1e3 * np.sqrt(self.distance_square_sum / steady)
-                error_max = 1e3 * self.distance_max
-                heading_rms = np.degrees(np.sqrt(self.heading_square_sum / steady))
-                v_mean = 1e3 * (self.v_sum / steady)
-                v_std = 1e3 * np.sqrt(self.v_m2 / steady)
-            tv = (self.torque_variation / span if span > 0
-                  else np.full((2, self.size), np.nan))
-            v_peak = 1e3 * self.v_peak
-        results = []
-        for i in range(self.size):
-            settling = {name: (None if self.pending[name][i]
-                               else float(self.settled_at[name][i]))
-                        for name in SETTLING_BANDS}
-            results.append({
-                'settling_time_s': settling,
-                'error_rms_mm': _or_none(error_rms[i]) if steady else None,
-                'error_max_mm': _or_none(error_max[i]) if steady else None,
-                'heading_error_rms_deg': _or_none(heading_rms[i]) if steady else None,
-                'v_mean_mm_s': _or_none(v_mean[i]) if steady else None,
-                'v_std_mm_s': _or_none(v_std[i]) if steady else None,
-                'v_peak_mm_s': _or_none(v_peak[i]) if n else None,
-                'torque_peak_nm': [float(self.torque_peak[0, i]),
-                                   float(self.torque_peak[1, i])],
-                'torque_rms_nm': [float(torque_rms[0, i]), float(torque_rms[1, i])],
-                'torque_tv_nm_s': [_or_none(tv[0, i]), _or_none(tv[1, i])],
-                'duration_s': float(duration),
-                'wall_s': None,
-                'real_time_factor': None,
-            })
-        return results
+        return lane_metrics(self._sums.as_array())

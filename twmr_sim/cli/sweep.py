@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from twmr_control.core.errors import ParameterError
-from twmr_sim.batch.engine import DEFAULT_CHUNK
+from twmr_sim.batch.engine import DEFAULT_CHUNK, PRECISIONS
 from twmr_sim.offline.outputs import default_run_dir
 from twmr_sim.sweep.engines import ENGINES, run_sweep
 from twmr_sim.sweep.outputs import write_sweep
@@ -30,7 +30,8 @@ def handle_sweep(args: argparse.Namespace) -> int:
     Raises:
         TwmrError: a bad spec or option, or an engine that cannot run.
     """
-    spec = load_spec(args.spec).with_options(args.variants, args.seed, args.duration)
+    spec = load_spec(args.spec).with_options(args.variants, args.seed, args.duration,
+                                             args.precision)
     if args.scheduler and args.engine != 'dask':
         raise ParameterError('--scheduler: expected --engine dask, '
                              f'got --engine {args.engine}')
@@ -81,5 +82,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--workers', type=int, default=None, metavar='W',
                         help='local: worker processes (default: the CPU count; 1 = this '
                              'process); dask LocalCluster: workers (default 2)')
+    parser.add_argument('--precision', choices=PRECISIONS, default=None,
+                        help="exact: each variant equals its single run to the last bit; "
+                             "fast: each control period in one RK4 step of <= 10 ms, ~4x "
+                             "faster, metrics within 1e-6 (default: the spec's, else exact)")
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.set_defaults(handler=handle_sweep)

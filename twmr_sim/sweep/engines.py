@@ -35,6 +35,7 @@ class ChunkTask(NamedTuple):
         indices: the variants' numbers.
         values: each variant's swept parameter values.
         chunk_size: the batch size ``run_batch`` uses inside the task.
+        precision: the batch engine's ``exact`` or ``fast`` (the spec's).
     """
 
     files: Dict[str, Flat]
@@ -42,6 +43,7 @@ class ChunkTask(NamedTuple):
     indices: Tuple[int, ...]
     values: Tuple[Values, ...]
     chunk_size: int
+    precision: str = 'exact'
 
 
 def run_chunk(task: ChunkTask, progress: Optional[ProgressCallback] = None
@@ -70,7 +72,8 @@ def run_chunk(task: ChunkTask, progress: Optional[ProgressCallback] = None
             if progress is not None:
                 progress(1.0)
     if scenarios:
-        for index, outcome in zip(runnable, run_batch(scenarios, task.chunk_size, progress)):
+        for index, outcome in zip(runnable, run_batch(scenarios, task.chunk_size, progress,
+                                                      task.precision)):
             results[index] = outcome
     return [(index, results[index]) for index in task.indices]
 
@@ -141,7 +144,7 @@ def make_tasks(spec: SweepSpec, values: Sequence[Values], chunk_size: int) -> Li
     files = spec.base_files()
     return [ChunkTask(files, spec.duration_s, tuple(range(start, min(start + chunk_size,
                                                                      len(values)))),
-                      tuple(values[start:start + chunk_size]), chunk_size)
+                      tuple(values[start:start + chunk_size]), chunk_size, spec.precision)
             for start in range(0, len(values), chunk_size)]
 
 

@@ -7,6 +7,7 @@ distribution per swept parameter, with the dotted names of ``--set``::
 
     variants: 1000
     seed: 2026
+    precision: exact                       # or fast (twmr_sim.batch.engine.plant_steps)
     set:                                   # fixed for every variant, like --set
       plant_node.disturbance.kind: constant
     parameters:
@@ -28,13 +29,14 @@ from twmr_control.core.parameters import (
     paper_config_path,
     read_yaml,
 )
-from twmr_control.core.validation import integer, positive
+from twmr_control.core.validation import choice, integer, positive
+from twmr_sim.batch.engine import PRECISIONS
 from twmr_sim.offline.scenario import Scenario, scenario_path
 from twmr_sim.sweep.distributions import Distribution, parse_distribution
 from twmr_sim.sweep.overrides import apply_values, split_name, Values
 
-SPEC_KEYS = ('description', 'base', 'scenario', 'variants', 'seed', 'duration_s', 'set',
-             'parameters')
+SPEC_KEYS = ('description', 'base', 'scenario', 'variants', 'seed', 'duration_s', 'precision',
+             'set', 'parameters')
 # Parameters that may take a different value in every variant: those the batch engine holds
 # as per-variant arrays, and the odometry faults (a variant with faults runs alone through
 # run_offline, see twmr_sim.batch). Any other parameter (rates, path, law, switching,
@@ -77,6 +79,7 @@ class SweepSpec:
     path: Optional[Path] = None
     description: str = ''
     scenario: Optional[Path] = None
+    precision: str = 'exact'
 
     def base_files(self) -> Dict[str, Flat]:
         """Return the base parameters (and scenario) with the fixed settings applied.
@@ -101,13 +104,15 @@ class SweepSpec:
         return [{name: column[i] for name, column in columns.items()} for i in range(count)]
 
     def with_options(self, variants: Optional[int] = None, seed: Optional[int] = None,
-                     duration_s: Optional[float] = None) -> 'SweepSpec':
+                     duration_s: Optional[float] = None,
+                     precision: Optional[str] = None) -> 'SweepSpec':
         """Return a copy with command-line overrides; None keeps the spec's value.
 
         Args:
             variants: number of variants (>= 1).
             seed: the seed (>= 0).
             duration_s: simulated time per variant [s] (> 0).
+            precision: ``exact`` or ``fast``.
 
         Returns:
             The overridden spec.
@@ -123,7 +128,9 @@ class SweepSpec:
             parameters=self.parameters, fixed=self.fixed,
             duration_s=(self.duration_s if duration_s is None
                         else positive('--duration', duration_s)),
-            path=self.path, description=self.description, scenario=self.scenario)
+            path=self.path, description=self.description, scenario=self.scenario,
+            precision=(self.precision if precision is None
+                       else choice('--precision', precision, PRECISIONS)))
 
 
 def is_batched(name: str) -> bool:
@@ -210,6 +217,7 @@ def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
     duration = document.get('duration_s')
     if duration is not None:
         duration = positive(f'{label}: duration_s', duration)
+    precision = choice(f'{label}: precision', document.get('precision', 'exact'), PRECISIONS)
     fixed = document.get('set') or {}
     if not isinstance(fixed, Mapping):
         raise ParameterError(f'{label}: set: expected a mapping of NODE.PARAM to values, '
@@ -237,7 +245,8 @@ def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
         distributions.append(distribution)
     spec = SweepSpec(base=base, variants=variants, seed=seed, parameters=tuple(distributions),
                      fixed=dict(fixed), duration_s=duration, path=path,
-                     description=str(document.get('description') or ''), scenario=scenario)
+                     description=str(document.get('description') or ''), scenario=scenario,
+                     precision=precision)
     _check_against_scenario(spec, label)
     return spec
 

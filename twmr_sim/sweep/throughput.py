@@ -15,7 +15,7 @@ from twmr_sim.sweep.spec import load_spec
 
 
 def bench_sweep(variants: int, duration_s: Optional[float] = None,
-                workers: Optional[int] = None) -> Dict[str, Any]:
+                workers: Optional[int] = None, precision: str = 'exact') -> Dict[str, Any]:
     """Measure the throughput of ``twmr sweep`` on the shipped robustness spec.
 
     ``config/sweeps/robustness.yaml`` with ``variants`` variants, in a local pool as the
@@ -25,15 +25,18 @@ def bench_sweep(variants: int, duration_s: Optional[float] = None,
         variants: number of variants (>= 1).
         duration_s: simulated time per variant [s]; None = the full path (245.66 s).
         workers: local worker processes; None = the CPU count, as ``twmr sweep``.
+        precision: the batch engine's ``exact`` or ``fast``.
 
     Returns:
         ``variants``, ``duration_s`` (simulated per variant [s]), ``workers``, ``wall_s``,
         ``cpu_s`` (user + system of this process and its workers [s]), ``variants_per_s``
         (wall), ``cpu_s_per_variant``, ``plant_kernel`` (``numba`` when the compiled batch
-        plant is available here, else ``numpy``), ``ok`` (variants that ran through).
+        plant is available here, else ``numpy``), ``ok`` (variants that ran through),
+        ``precision``.
     """
     spec = load_spec(default_config_dir() / 'sweeps' / 'robustness.yaml').with_options(
-        variants=integer('variants', variants, minimum=1), duration_s=duration_s)
+        variants=integer('variants', variants, minimum=1), duration_s=duration_s,
+        precision=precision)
     duration = spec.duration_s
     if duration is None:
         duration = Scenario.from_parameters(spec.base_files()).duration_s
@@ -45,7 +48,7 @@ def bench_sweep(variants: int, duration_s: Optional[float] = None,
             'variants_per_s': variants / result.wall_s if result.wall_s > 0 else None,
             'cpu_s_per_variant': cpu / variants,
             'plant_kernel': 'numba' if kernels.batch_hold() is not None else 'numpy',
-            'ok': sum(outcome.ok for outcome in result.outcomes)}
+            'ok': sum(outcome.ok for outcome in result.outcomes), 'precision': spec.precision}
 
 
 def _cpu_seconds() -> float:
