@@ -23,8 +23,8 @@ from twmr_control.core import controller
 from twmr_control.core.array_math import NUMPY, SCALAR
 from twmr_control.core.robot import RobotParameters
 from twmr_sim.batch import kernels
-from twmr_sim.batch.compiled import pack_chunk, simulate_compiled
-from twmr_sim.batch.engine import plant_steps
+from twmr_sim.batch.compiled import fault_streams, pack_chunk, pack_faults, simulate_compiled
+from twmr_sim.batch.engine import plant_steps, run_batch
 from twmr_sim.batch.plant import plant_hold
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
@@ -33,6 +33,7 @@ from twmr_sim.plant import integrator
 from twmr_sim.plant.disturbance import Disturbance, KINDS
 from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
 from twmr_sim.plant.integrator import integrate_hold
+from twmr_sim.plant.odometry import OdometryChannel, OdometryFaults
 
 LANES = 12
 HOLDS = 6          # control periods of 10 RK4 steps of 1 ms
@@ -309,3 +310,71 @@ def test_without_numba_there_is_no_chunk_kernel(fresh_loader, monkeypatch):
     monkeypatch.setitem(sys.modules, 'numba', None)
     monkeypatch.setattr(kernels, '_chunk_kernels', {})
     assert kernels.chunk_kernel() is None
+
+
+# (overrides, the second variant's, whether the first's watchdog times out)
+FAULTS = [
+    (['plant_node.odom_noise.position_m=0.002', 'plant_node.odom_noise.heading_rad=0.003',
+      'plant_node.odom_noise.wheel_speed_rad_s=0.05'], ['plant_node.seed=4'], False),
+    (['plant_node.odom_latency_s=0.02', 'plant_node.odom_dropout=0.4',
+      'plant_node.command_timeout_s=0.03'], ['plant_node.odom_latency_s=0.05'], True),  # brake
+    (['plant_node.odom_dropout=0.5', 'plant_node.command_timeout_s=0.02',
+      'plant_node.timeout_action=zero', 'plant_node.torque_limit_nm=40.0'],
+     ['plant_node.seed=7', 'plant_node.command_timeout_s=0.05'], True),
+    (['plant_node.odom_dropout=0.6', 'plant_node.command_timeout_s=0.02',
+      'plant_node.brake_torque_nm=5.0', 'plant_node.disturbance.kind=sinusoid',
+      'plant_node.disturbance.amplitude=[0.4, 0.3]', 'plant_node.disturbance.frequency_hz=0.7'],
+     ['plant_node.command_timeout_s=0.0', 'plant_node.seed=2'], True),  # the second: no timeout
+]
+
+
+@pytest.fixture(scope='module')
+def fault_kernel():
+    pytest.importorskip('numba')
+    kernel = kernels.chunk_kernel(faults=True)
+    if kernel is None:
+        pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
+    return kernel
+
+
+@pytest.mark.parametrize('overrides, second, times_out', FAULTS)
+def test_fault_kernel_follows_each_faulty_single_run_bit_for_bit(fault_kernel, overrides,
+                                                                   second, times_out):
+    """Noisy, late, lost odometry and the watchdog: each state equals run_offline's."""
+    scenarios = [Scenario.load(overrides=overrides + extra, duration_s=3.0)
+                 for extra in ([], OTHER + second)]
+    singles = [run_offline(scenario) for scenario in scenarios]
+    columns = [TIMESERIES_COLUMNS.index(name) for name in ('x', 'y', 'phi', 'v', 'omega')]
+    chunk = pack_chunk(scenarios, *plant_steps(scenarios[0]))
+    faults = pack_faults(scenarios, scenarios[0].plant.step_ns)
+    for k in range(chunk.last + 1):
+        for lane, single in enumerate(singles):
+            assert np.array_equal(chunk.plant_state[:5, lane],
+                                  single.timeseries[k, columns]), (k, lane)
+        fault_kernel(k, k + 1, chunk.last, faults.period_ns, faults.step_ns, *chunk[1:],
+                     *faults[2:-1])
+    assert np.all(chunk.failure == -1)
+    for lane, single in enumerate(singles):
+        counts = single.faults
+        assert faults.counts[:, lane].tolist() == [
+            counts['odometry_published'], counts['odometry_dropped'],
+            counts['command_timeout_periods']]
+    assert (singles[0].faults['command_timeout_periods'] > 0) == times_out
+
+
+def test_fault_streams_are_the_channels_draws():
+    channel = OdometryChannel(OdometryFaults(position_sigma_m=1.0, heading_sigma_rad=1.0,
+                                             seed=11), 10_000_000, RobotParameters(**TABLE_1))
+    (stream,) = fault_streams([11], 5)
+    for k in range(5):
+        stamp, measured = channel.measure(k * 10_000_000, (0.0,) * 7)
+        assert list(measured[:3]) == list(stream[k, 1:4])
+
+
+def test_a_faulty_variant_that_blows_up_fails_alone(fault_kernel):
+    noisy = ['plant_node.odom_noise.position_m=0.001']
+    scenarios = [Scenario.load(overrides=noisy + extra, duration_s=3.0)
+                 for extra in (['controller_node.gains.Q=[500.0, 500.0]'], [])]
+    blown, fine = run_batch(scenarios)
+    assert not blown.ok and blown.failure.startswith('non-finite') and blown.failed_at_s < 2.0
+    assert fine == run_batch(scenarios[1:])[0] and fine.ok

@@ -6,17 +6,21 @@ The reference path is sampled once per chunk (all variants share it); the kernel
 (``kernels.chunk_kernel``) then advances every variant ``SLICE_STEPS`` control periods per
 call, carrying plant, controller and metric state in arrays, so that progress can be
 reported between calls. Slicing changes no bit: each variant's floats go on exactly where
-they stopped.
+they stopped. Variants with odometry faults take the faulty kernel
+(``fault_lanes.simulate_faulty_lanes``) with their channel, watchdog and random streams
+packed by ``pack_faults``.
 """
 from __future__ import annotations
 
 import multiprocessing
+import random
 import threading
 from typing import Any, Callable, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
 from twmr_control.core.time import NS_PER_S
+from twmr_sim.batch.fault_lanes import TIMEOUT_CODES
 from twmr_sim.batch.kernels import STRUCTURE_CODES
 from twmr_sim.batch.lanes import (
     CONTROLLER_STATE_DTYPE,
@@ -28,6 +32,9 @@ from twmr_sim.batch.online_metrics import empty_sums, lane_metrics
 from twmr_sim.batch.stacking import stack_controllers, stack_disturbances, stack_plant_coefficients
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.plant.integrator import CodedDisturbance
+from twmr_sim.plant.odometry import OdometryChannel
+from twmr_sim.plant.simulator import Plant
+from twmr_sim.plant.watchdog import CommandWatchdog
 
 # Seconds per nanosecond, the literal 1e-9 exactly: multiplied, as ``Plant.t`` does, so that
 # the sample times equal a single run's to the bit.
@@ -116,13 +123,90 @@ def pack_chunk(scenarios: Sequence[Scenario], step_ns: int, substeps: int) -> Ch
         LaneDisturbance(coded.code, *(np.array(value, dtype=float) for value in coded[1:])))
 
 
+class FaultArrays(NamedTuple):
+    """The odometry faults of a chunk as ``fault_lanes.simulate_faulty_lanes`` takes them.
+
+    Attributes as its Args of the same names; ``latency_s`` is each variant's simulated
+    latency [s] (``OdometryChannel.latency_ns``).
+    """
+
+    period_ns: int
+    step_ns: int
+    values: np.ndarray
+    codes: np.ndarray
+    streams: np.ndarray
+    watch: np.ndarray
+    counts: np.ndarray
+    history: np.ndarray
+    latency_s: np.ndarray
+
+
+def fault_streams(seeds: Sequence[int], samples: int) -> np.ndarray:
+    """Return what ``OdometryChannel.measure`` draws at each of ``samples`` calls, per seed.
+
+    The channel's stream, ``random.Random(seed)``, draws one uniform and then five normals
+    per call, whatever it publishes (``twmr_sim.plant.odometry``); so do these.
+
+    Args:
+        seeds: the seeds.
+        samples: calls per seed.
+
+    Returns:
+        (len(seeds), samples, 6) float64: uniform, then the normals of x, y, φ and the right
+        and left wheel speeds.
+    """
+    streams = np.empty((len(seeds), samples, 6))
+    for row, seed in enumerate(seeds):
+        stream = random.Random(seed)
+        uniform, gauss = stream.random, stream.gauss
+        streams[row] = [(uniform(), gauss(0.0, 1.0), gauss(0.0, 1.0), gauss(0.0, 1.0),
+                         gauss(0.0, 1.0), gauss(0.0, 1.0)) for _ in range(samples)]
+    return streams
+
+
+def pack_faults(scenarios: Sequence[Scenario], step_ns: int) -> FaultArrays:
+    """Return the variants' odometry faults and watchdogs, from their own objects.
+
+    Args:
+        scenarios: the variants (of one ``batch_key``).
+        step_ns: the plant's step [ns].
+
+    Returns:
+        The arrays, no command given yet (zero torque from t = 0, as a fresh watchdog).
+    """
+    first = scenarios[0]
+    seeds = sorted({s.odometry.seed for s in scenarios})
+    channels = [OdometryChannel(s.odometry, s.control_period_ns, s.plant.robot)
+                for s in scenarios]
+    plants = [Plant(s.plant) for s in scenarios]
+    watchdogs = [CommandWatchdog(plant, s.watchdog) for plant, s in zip(plants, scenarios)]
+    values = np.array([
+        [s.odometry.dropout for s in scenarios],
+        [s.odometry.position_sigma_m for s in scenarios],
+        [s.odometry.heading_sigma_rad for s in scenarios],
+        [channel.v_gain for channel in channels], [channel.w_gain for channel in channels],
+        [plant.brake_gain for plant in plants],
+        [s.watchdog.brake_torque_nm for s in scenarios]], dtype=float)
+    codes = np.array([
+        [channel.latency_periods for channel in channels],
+        [seeds.index(s.odometry.seed) for s in scenarios],
+        [-1 if watchdog.timeout_ns is None else watchdog.timeout_ns for watchdog in watchdogs],
+        [TIMEOUT_CODES[s.watchdog.timeout_action] for s in scenarios]], dtype=np.int64)
+    size = len(scenarios)
+    return FaultArrays(
+        first.control_period_ns, step_ns, values, codes, fault_streams(seeds, first.steps + 1),
+        np.zeros((3, size)), np.zeros((3, size), dtype=np.int64),
+        np.zeros((size, int(codes[0].max()) + 1, 5)),
+        np.array([channel.latency_ns * 1e-9 for channel in channels]))
+
+
 def simulate_compiled(kernel: Callable[..., None], scenarios: Sequence[Scenario], step_ns: int,
                       substeps: int, progress: Optional[Callable[[float], None]] = None
                       ) -> Tuple[np.ndarray, np.ndarray, List[Dict[str, Any]]]:
     """Run variants of one ``batch_key`` through ``kernel``, ``SLICE_STEPS`` at a time.
 
     Args:
-        kernel: ``kernels.chunk_kernel()``.
+        kernel: ``kernels.chunk_kernel(faults=...)`` of the variants' kind.
         scenarios: the variants.
         step_ns: RK4 step [ns].
         substeps: RK4 steps per control period.
@@ -131,13 +215,27 @@ def simulate_compiled(kernel: Callable[..., None], scenarios: Sequence[Scenario]
     Returns:
         Per variant: the failure code (-1: none, else the index in ``lanes.WATCHED`` of the
         first non-finite quantity), the time of that sample [s] (NaN: none), and the
-        metrics (meaningless for a failed variant).
+        metrics (meaningless for a failed variant), with ``faults`` (as
+        ``runner.fault_counts``) for variants with odometry faults.
     """
     chunk = pack_chunk(scenarios, step_ns, substeps)
+    faults = pack_faults(scenarios, step_ns) if scenarios[0].odometry.active else None
     samples = chunk.last + 1
     for start in range(0, samples, SLICE_STEPS):
         stop = min(start + SLICE_STEPS, samples)
-        kernel(start, stop, *chunk)
+        if faults is None:
+            kernel(start, stop, *chunk)
+        else:
+            kernel(start, stop, chunk.last, faults.period_ns, faults.step_ns, *chunk[1:],
+                   *faults[2:-1])
         if progress is not None:
             progress((stop - start) * len(scenarios) / samples)
-    return chunk.failure, chunk.failed_at, lane_metrics(np.asarray(chunk.sums))
+    metrics = lane_metrics(np.asarray(chunk.sums))
+    if faults is not None:
+        published, dropped, timeout_periods = faults.counts.tolist()
+        for i, lane in enumerate(metrics):
+            lane['faults'] = {
+                'odometry_published': published[i], 'odometry_dropped': dropped[i],
+                'odometry_latency_s': float(faults.latency_s[i]),
+                'controller_steps': published[i], 'command_timeout_periods': timeout_periods[i]}
+    return chunk.failure, chunk.failed_at, metrics

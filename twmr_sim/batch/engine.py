@@ -10,7 +10,8 @@ stacked along a leading batch dimension through the same functions on numpy arra
 ``exact`` precision each variant's outcome equals its ``run_offline`` run (to the last bit
 compiled, to rounding on numpy); ``fast`` integrates each control period in fewer RK4 steps
 (``plant_steps``). No outcome depends on the batch a variant runs in. Variants with odometry
-faults run one by one through ``run_offline``.
+faults take a compiled kernel of their own (``fault_lanes``), or without numba run one by one
+through ``run_offline``.
 """
 from __future__ import annotations
 
@@ -69,8 +70,9 @@ def batch_key(scenario: Scenario) -> Tuple[Any, ...]:
     """Return what variants that run in one batch must share.
 
     That is everything the core treats as a Python scalar or branches on: timing, path,
-    law, switching, boundary layer, torque limits, disturbance kind. Robot, model, gains,
-    initial pose, friction and the disturbance's numbers may differ from variant to variant.
+    law, switching, boundary layer, torque limits, disturbance kind, and whether odometry
+    faults are on. Robot, model, gains, initial pose, friction, the disturbance's numbers and
+    the faults' (noise, latency, dropout, seed, watchdog) may differ from variant to variant.
 
     Args:
         scenario: one variant.
@@ -82,7 +84,7 @@ def batch_key(scenario: Scenario) -> Tuple[Any, ...]:
     return (scenario.control_period_ns, scenario.steps, plant.step_ns, scenario.trajectory,
             plant.torque_limit_nm, plant.disturbance.kind, controller.law,
             controller.switching, controller.boundary_layer, controller.torque_limit_nm,
-            controller.rate_hz)
+            controller.rate_hz, scenario.odometry.active)
 
 
 def plant_steps(scenario: Scenario, precision: str = 'exact') -> Tuple[int, int]:
@@ -121,7 +123,7 @@ def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
         progress: called now and then with the amount of work just done, in variants
             (fractional: 500 variants a quarter through report 125 in all).
         precision: ``exact`` or ``fast`` (``plant_steps``); variants with odometry faults
-            always run exact.
+            always run exact (their watchdog acts at plant steps).
 
     Returns:
         One ``VariantOutcome`` per scenario. The outcome of a variant does not depend on
@@ -135,12 +137,7 @@ def run_batch(scenarios: Sequence[Scenario], chunk_size: int = DEFAULT_CHUNK,
     groups: Dict[Tuple[Any, ...], List[int]] = {}
     outcomes: List[Optional[VariantOutcome]] = [None] * len(scenarios)
     for index, scenario in enumerate(scenarios):
-        if scenario.odometry.active:
-            outcomes[index] = run_single(scenario)
-            if progress is not None:
-                progress(1.0)
-        else:
-            groups.setdefault(batch_key(scenario), []).append(index)
+        groups.setdefault(batch_key(scenario), []).append(index)
     for indices in groups.values():
         for start in range(0, len(indices), chunk_size):
             part = indices[start:start + chunk_size]
@@ -189,11 +186,12 @@ def simulate_chunk(scenarios: Sequence[Scenario], progress: Optional[ProgressCal
     """Simulate variants that share one ``batch_key`` together.
 
     The loop of ``run_offline``: sample at t = k·period, the controller's command from the
-    sampled state, then the plant holds it for one period. A variant is failed at its first
-    non-finite sample. With numba, one compiled kernel runs the variants one by one (spread
-    over numba's threads when ``compiled.spread_over_threads``); without, they are stacked
-    as numpy arrays, and a failed variant's lanes are held at finite values so that it
-    cannot disturb the others.
+    sampled state, then the plant holds it for one period (with odometry faults: the
+    measurement the channel publishes, under the command watchdog). A variant is failed at
+    its first non-finite sample. With numba, one compiled kernel runs the variants one by
+    one (spread over numba's threads when ``compiled.spread_over_threads``); without, they
+    are stacked as numpy arrays, a failed variant's lanes held at finite values so that it
+    cannot disturb the others, and variants with odometry faults run through ``run_single``.
 
     Args:
         scenarios: the variants, all of one ``batch_key``.
@@ -212,8 +210,16 @@ def simulate_chunk(scenarios: Sequence[Scenario], progress: Optional[ProgressCal
         raise ParameterError('simulate_chunk: expected variants of one batch_key (timing, '
                              'path, law, switching, torque limits, disturbance kind), got '
                              f'{distinct} distinct')
-    step_ns, substeps = plant_steps(first, precision)
-    kernel = kernels.chunk_kernel(parallel=spread_over_threads())
+    faults = first.odometry.active
+    step_ns, substeps = plant_steps(first, 'exact' if faults else precision)
+    kernel = kernels.chunk_kernel(parallel=spread_over_threads(), faults=faults)
+    if kernel is None and faults:
+        outcomes = []
+        for scenario in scenarios:
+            outcomes.append(run_single(scenario))
+            if progress is not None:
+                progress(1.0)
+        return outcomes
     if kernel is None:
         return _simulate_numpy(scenarios, step_ns, substeps, progress)
     failure, failed_at, results = simulate_compiled(kernel, scenarios, step_ns, substeps,

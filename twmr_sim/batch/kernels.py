@@ -3,9 +3,11 @@
 """The batch engine's compiled code, by numba when it is installed (optional).
 
 ``chunk_kernel`` compiles ``lanes.simulate_lanes``, the whole loop of a chunk (controller,
-failure check, online metrics, plant), with its names bound to compiled copies of the
-single run's own functions: ``control_step`` (with ``tracking_error``,
-``tracking_error_rate``, ``wrap_angle``), ``integrator.rk4_hold``, ``fold_sample``. Compiled
+failure check, online metrics, plant), or ``fault_lanes.simulate_faulty_lanes`` (the same
+with the odometry channel and the command watchdog), with their names bound to compiled
+copies of the single run's own functions: ``control_step`` (with ``tracking_error``,
+``tracking_error_rate``, ``wrap_angle``), ``integrator.rk4_hold``, ``fold_sample``,
+``simulator.brake_torque``. Compiled
 copies of the same source, with the same expressions in the same order and no fast-math,
 give the single run's results to the last bit: libm's ``cos``, ``sin``, ``tanh`` are what
 Python's ``math`` calls. ``control_step`` branches on the names of the law and the switching
@@ -27,17 +29,17 @@ import math
 import os
 from pathlib import Path
 import types
-from typing import Any, Callable, Dict, Optional, Sequence
+from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 import warnings
 
 import numpy as np
 
 from twmr_control.core import array_math, controller, tracking
 from twmr_control.core.array_math import ScalarMath
-from twmr_sim.batch import lanes, online_metrics
+from twmr_sim.batch import fault_lanes, lanes, online_metrics
 from twmr_sim.batch.lanes import LaneCoefficients, LaneDisturbance
 from twmr_sim.offline import metrics
-from twmr_sim.plant import integrator
+from twmr_sim.plant import integrator, simulator
 from twmr_sim.plant.dynamics import PlantCoefficients
 from twmr_sim.plant.integrator import CodedDisturbance
 
@@ -51,15 +53,15 @@ STRUCTURE_CODES: Dict[str, int] = {
     **{name: code for code, name in enumerate(controller.SWITCHING)}}
 # Every file whose code or constants the chunk kernel holds: its cache entry is named after
 # their content (numba only notices edits of the file that defines the cached function).
-KERNEL_SOURCES = (integrator, controller, tracking, array_math, online_metrics, metrics,
-                  lanes)
+KERNEL_SOURCES = (integrator, simulator, controller, tracking, array_math, online_metrics,
+                  metrics, lanes, fault_lanes)
 
 # The compiled integrator.rk4_hold; hold_lanes' numba global, set before hold_lanes compiles.
 _rk4_hold: Any = None
 _kernel: Optional[Callable[..., None]] = None
 _loaded = False
-# chunk_kernel's dispatchers, by ``parallel``
-_chunk_kernels: Dict[bool, Optional[Callable[..., None]]] = {}
+# chunk_kernel's dispatchers, by (parallel, faults)
+_chunk_kernels: Dict[Tuple[bool, bool], Optional[Callable[..., None]]] = {}
 
 
 def hold_lanes(state: np.ndarray, tau_r: np.ndarray, tau_l: np.ndarray,
@@ -172,24 +174,27 @@ def _jit(numba: Any, function: Callable[..., Any], parallel: bool = False
     return compiled
 
 
-def chunk_kernel(parallel: bool = False) -> Optional[Callable[..., None]]:
-    """Return ``lanes.simulate_lanes`` compiled, or None when numba is unavailable or disabled.
+def chunk_kernel(parallel: bool = False, faults: bool = False
+                 ) -> Optional[Callable[..., None]]:
+    """Return the chunk kernel compiled, or None when numba is unavailable or disabled.
 
-    Compiled (or loaded from numba's cache) once per process and ``parallel``, on the first
-    call; the first compile takes ~10 s.
+    Compiled (or loaded from numba's cache) once per process and kind, on the first call;
+    the first compile takes ~10 s.
 
     Args:
         parallel: spread the variants over numba's threads (``prange``); else one thread.
+        faults: ``fault_lanes.simulate_faulty_lanes`` (variants with odometry faults); else
+            ``lanes.simulate_lanes``.
 
     Returns:
-        The compiled ``simulate_lanes``, or None (when ``batch_hold`` is None).
+        The compiled kernel, or None (when ``batch_hold`` is None).
     """
     if batch_hold() is None:
         return None
-    if parallel not in _chunk_kernels:
+    if (parallel, faults) not in _chunk_kernels:
         import numba
-        _chunk_kernels[parallel] = _compile_chunk(numba, parallel)
-    return _chunk_kernels[parallel]
+        _chunk_kernels[parallel, faults] = _compile_chunk(numba, parallel, faults)
+    return _chunk_kernels[parallel, faults]
 
 
 def _function(function: Callable[..., Any], **names: Any) -> Any:
@@ -225,12 +230,13 @@ def _coded_names() -> Dict[str, int]:
             if isinstance(value, str) and value in STRUCTURE_CODES}
 
 
-def _compile_chunk(numba: Any, parallel: bool) -> Callable[..., None]:
-    """Compile ``lanes.simulate_lanes`` with the single run's functions compiled into it.
+def _compile_chunk(numba: Any, parallel: bool, faults: bool) -> Callable[..., None]:
+    """Compile a chunk kernel's source with the single run's functions compiled into it.
 
     Args:
         numba: the numba module.
         parallel: ``lane_range`` is ``numba.prange`` (else ``range``).
+        faults: compile ``fault_lanes.simulate_faulty_lanes``, else ``lanes.simulate_lanes``.
 
     Returns:
         The dispatcher; cached under a name carrying a digest of ``KERNEL_SOURCES``.
@@ -244,20 +250,25 @@ def _compile_chunk(numba: Any, parallel: bool) -> Callable[..., None]:
     for name in ('sign', 'clip', 'where'):   # SCALAR's own, compiled
         setattr(lane_math, name, numba.njit(cache=False)(getattr(ScalarMath, name)))
     wrap_angle = _recompiled(numba, array_math.wrap_angle)
-    step = _recompiled(
-        numba, controller.control_step,
-        tracking_error=_recompiled(numba, tracking.tracking_error, wrap_angle=wrap_angle),
-        tracking_error_rate=_recompiled(numba, tracking.tracking_error_rate), **_coded_names())
-    fold = _recompiled(numba, online_metrics.fold_sample,
-                       _settle=_recompiled(numba, online_metrics._settle))
-    kernel = _function(lanes.simulate_lanes, control_step=step, fold_sample=fold,
-                       rk4_hold=_recompiled(numba, integrator.rk4_hold),
-                       first_non_finite=_recompiled(numba, lanes.first_non_finite),
-                       LANE_MATH=lane_math, lane_range=numba.prange if parallel else range)
+    error = _recompiled(numba, tracking.tracking_error, wrap_angle=wrap_angle)
+    step = _recompiled(numba, controller.control_step, tracking_error=error,
+                       tracking_error_rate=_recompiled(numba, tracking.tracking_error_rate),
+                       **_coded_names())
+    names = dict(
+        control_step=step, rk4_hold=_recompiled(numba, integrator.rk4_hold),
+        fold_sample=_recompiled(numba, online_metrics.fold_sample,
+                                _settle=_recompiled(numba, online_metrics._settle)),
+        first_non_finite=_recompiled(numba, lanes.first_non_finite),
+        lane_controller=_recompiled(numba, lanes.lane_controller),
+        lane_plant=_recompiled(numba, lanes.lane_plant),
+        tracking_error=error, brake_torque=_recompiled(numba, simulator.brake_torque),
+        LANE_MATH=lane_math, lane_range=numba.prange if parallel else range)
+    source = fault_lanes.simulate_faulty_lanes if faults else lanes.simulate_lanes
+    kernel = _function(source, **names)
     digest = _sources_digest([module.__file__ for module in KERNEL_SOURCES])
     if digest is None:
         return numba.njit(cache=False, parallel=parallel)(kernel)  # type: ignore[no-any-return]
-    kernel.__qualname__ = f'simulate_lanes_{"parallel" if parallel else "serial"}_{digest}'
+    kernel.__qualname__ = f'{source.__name__}_{"parallel" if parallel else "serial"}_{digest}'
     return _jit(numba, kernel, parallel)
 
 

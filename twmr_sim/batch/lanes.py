@@ -137,6 +137,32 @@ def first_non_finite(x: float, y: float, phi: float, v: float, omega: float, tau
     return -1
 
 
+def lane_controller(gains: np.ndarray, structure: LaneStructure, j: int) -> LaneController:
+    """Return variant ``j``'s controller config from the (17, N) rows ``CONTROLLER_ROWS``."""
+    return LaneController(
+        LaneGains(gains[0, j], gains[1, j], gains[2, j], (gains[3, j], gains[4, j]),
+                  (gains[5, j], gains[6, j]), (gains[7, j], gains[8, j])),
+        structure.law, structure.switching, structure.boundary_layer,
+        structure.torque_limit_nm,
+        TorqueMap((gains[9, j], gains[10, j], gains[11, j], gains[12, j]),
+                  (gains[13, j], gains[14, j], gains[15, j], gains[16, j])))
+
+
+def lane_plant(coefficients: LaneCoefficients, disturbance: LaneDisturbance, j: int
+               ) -> Tuple[PlantCoefficients, CodedDisturbance]:
+    """Return variant ``j``'s plant coefficients and disturbance, as ``rk4_hold`` takes them."""
+    a, c, f = coefficients.A, coefficients.C, coefficients.F
+    offset, amplitude, step_change = disturbance.offset, disturbance.amplitude, disturbance.step
+    return (PlantCoefficients((a[0, j], a[1, j], a[2, j], a[3, j]),
+                              (c[0, j], c[1, j], c[2, j], c[3, j]),
+                              (f[0, j], f[1, j], f[2, j], f[3, j]),
+                              coefficients.b[j], coefficients.r[j]),
+            CodedDisturbance(disturbance.code, (offset[0, j], offset[1, j]),
+                             (amplitude[0, j], amplitude[1, j]), disturbance.frequency_hz[j],
+                             disturbance.phase_rad[j], (step_change[0, j], step_change[1, j]),
+                             disturbance.step_time_s[j]))
+
+
 def simulate_lanes(start: int, stop: int, last: int, times: np.ndarray, reference: np.ndarray,
                    plant_state: np.ndarray, controller_states: np.ndarray, sums: np.ndarray,
                    failure: np.ndarray, failed_at: np.ndarray, gains: np.ndarray,
@@ -164,26 +190,12 @@ def simulate_lanes(start: int, stop: int, last: int, times: np.ndarray, referenc
         coefficients: the variants' plant coefficients.
         disturbance: the variants' disturbance of one kind.
     """
-    a, c, f = coefficients.A, coefficients.C, coefficients.F
-    offset, amplitude, step_change = disturbance.offset, disturbance.amplitude, disturbance.step
     plant_limit = structure.plant_limit_nm
     for j in lane_range(plant_state.shape[1]):
         if failure[j] >= 0:
             continue
-        config = LaneController(
-            LaneGains(gains[0, j], gains[1, j], gains[2, j], (gains[3, j], gains[4, j]),
-                      (gains[5, j], gains[6, j]), (gains[7, j], gains[8, j])),
-            structure.law, structure.switching, structure.boundary_layer,
-            structure.torque_limit_nm,
-            TorqueMap((gains[9, j], gains[10, j], gains[11, j], gains[12, j]),
-                      (gains[13, j], gains[14, j], gains[15, j], gains[16, j])))
-        lane_coefficients = PlantCoefficients(
-            (a[0, j], a[1, j], a[2, j], a[3, j]), (c[0, j], c[1, j], c[2, j], c[3, j]),
-            (f[0, j], f[1, j], f[2, j], f[3, j]), coefficients.b[j], coefficients.r[j])
-        lane_disturbance = CodedDisturbance(
-            disturbance.code, (offset[0, j], offset[1, j]), (amplitude[0, j], amplitude[1, j]),
-            disturbance.frequency_hz[j], disturbance.phase_rad[j],
-            (step_change[0, j], step_change[1, j]), disturbance.step_time_s[j])
+        config = lane_controller(gains, structure, j)
+        lane_coefficients, lane_disturbance = lane_plant(coefficients, disturbance, j)
         state = controller_states[j]
         lane_sums = sums[j]
         x, y, phi, v, omega = (plant_state[0, j], plant_state[1, j], plant_state[2, j],

@@ -128,9 +128,10 @@ class OdometryChannel:
         self.control_period_ns = int(control_period_ns)
         self.latency_periods = int(faults.latency_s * NS_PER_S / control_period_ns + 0.5)
         self.latency_ns = self.latency_periods * self.control_period_ns
-        # T⁻¹ n for n = σ_η [g_r, g_l]: v += r/2 (n_r + n_l), ω += r/(2b) (n_r − n_l)
-        self._v_gain = 0.5 * robot.r * faults.wheel_speed_sigma_rad_s
-        self._w_gain = 0.5 * robot.r / robot.b * faults.wheel_speed_sigma_rad_s
+        # T⁻¹ n for n = σ_η [g_r, g_l]: v += r/2 (n_r + n_l), ω += r/(2b) (n_r − n_l); public
+        # for the batch kernel, which adds the same noise (twmr_sim.batch.fault_lanes)
+        self.v_gain = 0.5 * robot.r * faults.wheel_speed_sigma_rad_s
+        self.w_gain = 0.5 * robot.r / robot.b * faults.wheel_speed_sigma_rad_s
         self.reset()
 
     def reset(self) -> None:
@@ -174,5 +175,5 @@ class OdometryChannel:
         sigma_p = faults.position_sigma_m
         return stamp, (x + sigma_p * g_x, y + sigma_p * g_y,
                        phi + faults.heading_sigma_rad * g_phi,
-                       v + self._v_gain * (g_r + g_l), omega + self._w_gain * (g_r - g_l),
+                       v + self.v_gain * (g_r + g_l), omega + self.w_gain * (g_r - g_l),
                        theta_r, theta_l)

@@ -155,11 +155,9 @@ class Plant:
         if action == 'zero':
             return 0.0, 0.0
         _, _, _, v, omega = self.state[:5]
-        r, b = self.config.robot.r, self.config.robot.b
-        k, limit = self.brake_gain, brake_torque_nm
-        clip = SCALAR.clip
-        return self.limit(clip(-k * (v + b * omega) / r, -limit, limit),
-                          clip(-k * (v - b * omega) / r, -limit, limit))
+        robot = self.config.robot
+        return brake_torque(v, omega, robot.r, robot.b, self.brake_gain, brake_torque_nm,
+                            self.config.torque_limit_nm)
 
     def advance_without_command(self, duration_ns: int, action: str = 'brake',
                                 brake_torque_nm: float = 20.0) -> State:
@@ -191,6 +189,35 @@ class Plant:
             self._integrate(tau_r, tau_l, step, 1)
         self.applied_torque = (sum_r / substeps, sum_l / substeps)
         return self.state
+
+
+def brake_torque(v: Any, omega: Any, r: Any, b: Any, gain: Any, brake_torque_nm: Any,
+                 torque_limit_nm: float, xp: Any = SCALAR) -> Tuple[Any, Any]:
+    """The brake's wheel torques [N·m]: τ_i = −clip(k η_i, ±brake_torque_nm), then the limit.
+
+    η = T z (Eq. 6), the true wheel speeds; ``Plant.timeout_torque`` and the batch kernel's
+    watchdog (``twmr_sim.batch``) both call it.
+
+    Args:
+        v: forward speed [m/s].
+        omega: turn rate [rad/s].
+        r: wheel radius [m].
+        b: half wheel separation [m].
+        gain: k [N·m·s/rad] (``Plant.brake_gain``).
+        brake_torque_nm: largest braking torque per wheel [N·m].
+        torque_limit_nm: the actuators' limit [N·m]; 0 = none (as ``Plant.limit``).
+        xp: ``SCALAR`` (or its compiled namespace).
+
+    Returns:
+        (tau_r, tau_l) [N·m].
+    """
+    clip = xp.clip
+    tau_r = clip(-gain * (v + b * omega) / r, -brake_torque_nm, brake_torque_nm)
+    tau_l = clip(-gain * (v - b * omega) / r, -brake_torque_nm, brake_torque_nm)
+    if torque_limit_nm > 0.0:
+        return (clip(tau_r, -torque_limit_nm, torque_limit_nm),
+                clip(tau_l, -torque_limit_nm, torque_limit_nm))
+    return tau_r, tau_l
 
 
 def plant_config_from_parameters(flat: Mapping[str, Any],
