@@ -301,8 +301,10 @@ def test_a_literal_law_name_in_control_step_is_refused(monkeypatch):
 
 
 def test_chunk_kernel_cache_is_named_after_its_sources(chunk_kernel):
-    digest = kernels._sources_digest([module.__file__ for module in kernels.KERNEL_SOURCES])
+    digest = kernels.kernel_digest()
     assert digest and chunk_kernel.py_func.__qualname__ == f'simulate_lanes_serial_{digest}'
+    assert digest == kernels._sources_digest(
+        [module.__file__ for module in kernels.KERNEL_SOURCES] + [kernels.__file__])
     assert kernels._sources_digest([integrator.__file__, '/nonexistent/plant.py']) is None
 
 

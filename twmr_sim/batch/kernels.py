@@ -51,8 +51,9 @@ __all__ = ['batch_hold', 'chunk_kernel', 'hold_lanes', 'LaneCoefficients', 'Lane
 STRUCTURE_CODES: Dict[str, int] = {
     **{name: code for code, name in enumerate(controller.LAWS)},
     **{name: code for code, name in enumerate(controller.SWITCHING)}}
-# Every file whose code or constants the chunk kernel holds: its cache entry is named after
-# their content (numba only notices edits of the file that defines the cached function).
+# Every module whose code or constants the chunk kernels hold, with this one (how they are
+# compiled): their cache entries are named after these files' content (numba only notices
+# edits of the file that defines the cached function).
 KERNEL_SOURCES = (integrator, simulator, controller, tracking, array_math, online_metrics,
                   metrics, lanes, fault_lanes)
 
@@ -206,9 +207,14 @@ def _function(function: Callable[..., Any], **names: Any) -> Any:
     return types.FunctionType(code, {**function.__globals__, **names}, code.co_name)
 
 
-def _recompiled(numba: Any, function: Callable[..., Any], **names: Any) -> Any:
-    """Return ``function`` compiled by numba, with ``names`` bound as in ``_function``."""
-    return numba.njit(cache=False)(_function(function, **names))
+def _recompiled(numba: Any, function: Callable[..., Any],
+                names: Optional[Dict[str, Any]] = None, inline: str = 'always') -> Any:
+    """Return ``function`` compiled by numba, with ``names`` bound as in ``_function``.
+
+    Inlined into its callers by default (``inline='always'``): numba compiles every function
+    into a module of its own, and the calls between them cost ~10 % of the kernel's time.
+    """
+    return numba.njit(cache=False, inline=inline)(_function(function, **(names or {})))
 
 
 def _coded_names() -> Dict[str, int]:
@@ -248,24 +254,36 @@ def _compile_chunk(numba: Any, parallel: bool, faults: bool) -> Callable[..., No
                         ('fabs', math.fabs), ('hypot', math.hypot), ('fmod', np.fmod)):
         setattr(lane_math, name, value)
     for name in ('sign', 'clip', 'where'):   # SCALAR's own, compiled
-        setattr(lane_math, name, numba.njit(cache=False)(getattr(ScalarMath, name)))
+        setattr(lane_math, name, _recompiled(numba, getattr(ScalarMath, name)))
     wrap_angle = _recompiled(numba, array_math.wrap_angle)
-    error = _recompiled(numba, tracking.tracking_error, wrap_angle=wrap_angle)
-    step = _recompiled(numba, controller.control_step, tracking_error=error,
-                       tracking_error_rate=_recompiled(numba, tracking.tracking_error_rate),
-                       **_coded_names())
+    error = _recompiled(numba, tracking.tracking_error, {'wrap_angle': wrap_angle})
+    step = _recompiled(numba, controller.control_step, {
+        'tracking_error': error,
+        'tracking_error_rate': _recompiled(numba, tracking.tracking_error_rate),
+        **_coded_names()})
     names = dict(
         control_step=step, rk4_hold=_recompiled(numba, integrator.rk4_hold),
         fold_sample=_recompiled(numba, online_metrics.fold_sample,
-                                _settle=_recompiled(numba, online_metrics._settle)),
+                                {'_settle': _recompiled(numba, online_metrics._settle)}),
         first_non_finite=_recompiled(numba, lanes.first_non_finite),
-        lane_controller=_recompiled(numba, lanes.lane_controller),
-        lane_plant=_recompiled(numba, lanes.lane_plant),
+        # once per variant and call; inlined, they trip the parallel compiler's array analysis
+        lane_controller=_recompiled(numba, lanes.lane_controller, inline='never'),
+        lane_plant=_recompiled(numba, lanes.lane_plant, inline='never'),
         tracking_error=error, brake_torque=_recompiled(numba, simulator.brake_torque),
         LANE_MATH=lane_math, lane_range=numba.prange if parallel else range)
-    source = fault_lanes.simulate_faulty_lanes if faults else lanes.simulate_lanes
+    # one variant per call, everything it calls inlined; not inlined itself into the loop
+    # over the variants, which numba's parallel compiler then handles
+    source: Callable[..., None]
+    if faults:
+        source = fault_lanes.simulate_faulty_lanes
+        names['simulate_faulty_lane'] = _recompiled(numba, fault_lanes.simulate_faulty_lane,
+                                                    names, inline='never')
+    else:
+        source = lanes.simulate_lanes
+        names['simulate_lane'] = _recompiled(numba, lanes.simulate_lane, names,
+                                             inline='never')
     kernel = _function(source, **names)
-    digest = _sources_digest([module.__file__ for module in KERNEL_SOURCES])
+    digest = kernel_digest()
     if digest is None:
         return numba.njit(cache=False, parallel=parallel)(kernel)  # type: ignore[no-any-return]
     kernel.__qualname__ = f'{source.__name__}_{"parallel" if parallel else "serial"}_{digest}'
@@ -285,6 +303,15 @@ def _source_digest(path: Optional[str]) -> Optional[str]:
         return hashlib.sha256(Path(str(path)).read_bytes()).hexdigest()[:16]
     except OSError:
         return None
+
+
+def kernel_digest() -> Optional[str]:
+    """Return the digest the chunk kernels' cache entries are named after.
+
+    Returns:
+        ``_sources_digest`` of ``KERNEL_SOURCES`` and this file, or None.
+    """
+    return _sources_digest([module.__file__ for module in KERNEL_SOURCES] + [__file__])
 
 
 def _sources_digest(paths: Sequence[Optional[str]]) -> Optional[str]:

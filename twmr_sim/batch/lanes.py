@@ -163,6 +163,49 @@ def lane_plant(coefficients: LaneCoefficients, disturbance: LaneDisturbance, j: 
                              disturbance.step_time_s[j]))
 
 
+def simulate_lane(j: int, start: int, stop: int, last: int, times: np.ndarray,
+                  reference: np.ndarray, plant_state: np.ndarray,
+                  controller_states: np.ndarray, sums: np.ndarray,
+                  failure: np.ndarray, failed_at: np.ndarray, gains: np.ndarray,
+                  structure: LaneStructure, coefficients: LaneCoefficients,
+                  disturbance: LaneDisturbance) -> None:
+    """``simulate_lanes`` for variant ``j`` (its Args), one variant per call."""
+    plant_limit = structure.plant_limit_nm
+    config = lane_controller(gains, structure, j)
+    lane_coefficients, lane_disturbance = lane_plant(coefficients, disturbance, j)
+    state = controller_states[j]
+    lane_sums = sums[j]
+    x, y, phi, v, omega = (plant_state[0, j], plant_state[1, j], plant_state[2, j],
+                           plant_state[3, j], plant_state[4, j])
+    theta_r, theta_l = plant_state[5, j], plant_state[6, j]
+    for k in range(start, stop):
+        t = times[k]
+        # config: ControllerConfig's fields with the law and switching as codes
+        output = control_step(state, config, t,  # type: ignore[arg-type]
+                              Measurement(x, y, phi, v, omega),
+                              ReferencePoint(reference[0, k], reference[1, k],
+                                             reference[2, k], reference[3, k],
+                                             reference[4, k]), LANE_MATH)
+        tau_r, tau_l = output.tau_r, output.tau_l
+        bad = first_non_finite(x, y, phi, v, omega, tau_r, tau_l)
+        if bad >= 0:
+            failure[j] = bad
+            failed_at[j] = t
+            break
+        fold_sample(lane_sums, t, v, tau_r, tau_l, output.e1, output.e2, output.e3,
+                    LANE_MATH)
+        if k < last:
+            if plant_limit > 0.0:                      # as Plant.limit
+                tau_r = LANE_MATH.clip(tau_r, -plant_limit, plant_limit)
+                tau_l = LANE_MATH.clip(tau_l, -plant_limit, plant_limit)
+            x, y, phi, v, omega, theta_r, theta_l = rk4_hold(
+                math.cos, math.sin, (x, y, phi, v, omega, theta_r, theta_l), tau_r, tau_l,
+                lane_coefficients, lane_disturbance, t, structure.step, structure.substeps)
+    plant_state[0, j], plant_state[1, j], plant_state[2, j] = x, y, phi
+    plant_state[3, j], plant_state[4, j] = v, omega
+    plant_state[5, j], plant_state[6, j] = theta_r, theta_l
+
+
 def simulate_lanes(start: int, stop: int, last: int, times: np.ndarray, reference: np.ndarray,
                    plant_state: np.ndarray, controller_states: np.ndarray, sums: np.ndarray,
                    failure: np.ndarray, failed_at: np.ndarray, gains: np.ndarray,
@@ -190,40 +233,8 @@ def simulate_lanes(start: int, stop: int, last: int, times: np.ndarray, referenc
         coefficients: the variants' plant coefficients.
         disturbance: the variants' disturbance of one kind.
     """
-    plant_limit = structure.plant_limit_nm
     for j in lane_range(plant_state.shape[1]):
-        if failure[j] >= 0:
-            continue
-        config = lane_controller(gains, structure, j)
-        lane_coefficients, lane_disturbance = lane_plant(coefficients, disturbance, j)
-        state = controller_states[j]
-        lane_sums = sums[j]
-        x, y, phi, v, omega = (plant_state[0, j], plant_state[1, j], plant_state[2, j],
-                               plant_state[3, j], plant_state[4, j])
-        theta_r, theta_l = plant_state[5, j], plant_state[6, j]
-        for k in range(start, stop):
-            t = times[k]
-            # config: ControllerConfig's fields with the law and switching as codes
-            output = control_step(state, config, t,  # type: ignore[arg-type]
-                                  Measurement(x, y, phi, v, omega),
-                                  ReferencePoint(reference[0, k], reference[1, k],
-                                                 reference[2, k], reference[3, k],
-                                                 reference[4, k]), LANE_MATH)
-            tau_r, tau_l = output.tau_r, output.tau_l
-            bad = first_non_finite(x, y, phi, v, omega, tau_r, tau_l)
-            if bad >= 0:
-                failure[j] = bad
-                failed_at[j] = t
-                break
-            fold_sample(lane_sums, t, v, tau_r, tau_l, output.e1, output.e2, output.e3,
-                        LANE_MATH)
-            if k < last:
-                if plant_limit > 0.0:                      # as Plant.limit
-                    tau_r = LANE_MATH.clip(tau_r, -plant_limit, plant_limit)
-                    tau_l = LANE_MATH.clip(tau_l, -plant_limit, plant_limit)
-                x, y, phi, v, omega, theta_r, theta_l = rk4_hold(
-                    math.cos, math.sin, (x, y, phi, v, omega, theta_r, theta_l), tau_r, tau_l,
-                    lane_coefficients, lane_disturbance, t, structure.step, structure.substeps)
-        plant_state[0, j], plant_state[1, j], plant_state[2, j] = x, y, phi
-        plant_state[3, j], plant_state[4, j] = v, omega
-        plant_state[5, j], plant_state[6, j] = theta_r, theta_l
+        if failure[j] < 0:
+            simulate_lane(j, start, stop, last, times, reference, plant_state,
+                          controller_states, sums, failure, failed_at, gains, structure,
+                          coefficients, disturbance)
