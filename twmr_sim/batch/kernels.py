@@ -7,7 +7,7 @@ failure check, online metrics, plant), or ``fault_lanes.simulate_faulty_lanes`` 
 with the odometry channel and the command watchdog), with their names bound to compiled
 copies of the single run's own functions: ``control_step`` (with ``tracking_error``,
 ``tracking_error_rate``, ``wrap_angle``), ``integrator.rk4_hold``, ``fold_sample``,
-``simulator.brake_torque``. Compiled
+``simulator.brake_torque``, ``ScalarMath``'s ``sign``, ``clip`` and ``where``. Compiled
 copies of the same source, with the same expressions in the same order and no fast-math,
 give the single run's results to the last bit: libm's ``cos``, ``sin``, ``tanh`` are what
 Python's ``math`` calls. ``control_step`` branches on the names of the law and the switching
@@ -155,6 +155,9 @@ def _jit(numba: Any, function: Callable[..., Any], parallel: bool = False
          ) -> Callable[..., Any]:
     """Return ``numba.njit(cache=True)(function)``, uncached when there is nowhere to cache.
 
+    Compiled with ``nogil=True``: threads of one process (a Dask worker's) run kernels at
+    the same time.
+
     Args:
         numba: the numba module.
         function: the function to compile.
@@ -164,14 +167,15 @@ def _jit(numba: Any, function: Callable[..., Any], parallel: bool = False
         The compiled dispatcher.
     """
     try:
-        compiled: Callable[..., Any] = numba.njit(cache=True, parallel=parallel)(function)
+        compiled: Callable[..., Any] = numba.njit(cache=True, parallel=parallel,
+                                                  nogil=True)(function)
     except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
         # one message for every function, so that Python shows it once per process
         warnings.warn(f'twmr_sim.batch.kernels: numba finds no writable cache folder for '
                       f'{Path(integrator.__file__).parent}; the batch plant is compiled anew in '
                       'every process (a few seconds). Set NUMBA_CACHE_DIR to a writable '
                       'folder to keep it.', RuntimeWarning)
-        compiled = numba.njit(cache=False, parallel=parallel)(function)
+        compiled = numba.njit(cache=False, parallel=parallel, nogil=True)(function)
     return compiled
 
 
@@ -179,8 +183,8 @@ def chunk_kernel(parallel: bool = False, faults: bool = False
                  ) -> Optional[Callable[..., None]]:
     """Return the chunk kernel compiled, or None when numba is unavailable or disabled.
 
-    Compiled (or loaded from numba's cache) once per process and kind, on the first call;
-    the first compile takes ~10 s.
+    Compiled (or loaded from numba's cache, ~0.1 s) once per process and kind, on the first
+    call; the first compile takes 3-15 s (serial, nominal: the least).
 
     Args:
         parallel: spread the variants over numba's threads (``prange``); else one thread.
@@ -285,7 +289,9 @@ def _compile_chunk(numba: Any, parallel: bool, faults: bool) -> Callable[..., No
     kernel = _function(source, **names)
     digest = kernel_digest()
     if digest is None:
-        return numba.njit(cache=False, parallel=parallel)(kernel)  # type: ignore[no-any-return]
+        compiled: Callable[..., None] = numba.njit(cache=False, parallel=parallel,
+                                                   nogil=True)(kernel)
+        return compiled
     kernel.__qualname__ = f'{source.__name__}_{"parallel" if parallel else "serial"}_{digest}'
     return _jit(numba, kernel, parallel)
 

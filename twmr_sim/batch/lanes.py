@@ -2,15 +2,16 @@
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
 """The chunk kernel's source: every variant of a chunk through control periods, one by one.
 
-``simulate_lanes`` is the loop of ``run_offline`` for one variant after another: sample,
-``control_step``, failure check, ``fold_sample``, then the plant's ``rk4_hold`` under the
-held command. It is written for numba: ``twmr_sim.batch.kernels`` compiles it with its
-names ``control_step``, ``fold_sample``, ``rk4_hold`` bound to compiled copies of those very
-functions (not second copies of the math), ``LANE_MATH`` to a namespace of compiled scalar
-functions (``ScalarMath``'s own ``sign``, ``clip``, ``where``; libm's ``cos``, ``sin``,
-``tanh``, ``hypot``) and ``lane_range`` to ``numba.prange`` (variants spread over the cores)
-or ``range``. Every variant runs alone on floats, so its outcome does not depend on its
-chunk, and equals its single run to the last bit when the plant takes the single run's steps.
+``simulate_lane`` is the loop of ``run_offline`` for one variant: sample, ``control_step``,
+failure check, ``fold_sample``, then the plant's ``rk4_hold`` under the held command;
+``simulate_lanes`` runs it for each variant in turn. Both are written for numba:
+``twmr_sim.batch.kernels`` compiles them with the names ``control_step``, ``fold_sample``,
+``rk4_hold`` bound to compiled copies of those very functions (not second copies of the
+math), ``LANE_MATH`` to a namespace of compiled scalar functions (``ScalarMath``'s own
+``sign``, ``clip``, ``where``; libm's ``cos``, ``sin``, ``tanh``, ``hypot``) and
+``lane_range`` to ``numba.prange`` (variants spread over the cores) or ``range``. Every
+variant runs alone on floats, so its outcome does not depend on its chunk, and equals its
+single run to the last bit when the plant takes the single run's steps.
 """
 from __future__ import annotations
 

@@ -84,7 +84,9 @@ def register(subparsers: Any) -> None:
                              'process); dask LocalCluster: workers (default 2)')
     parser.add_argument('--precision', choices=PRECISIONS, default=None,
                         help="exact: each variant equals its single run to the last bit; "
-                             "fast: each control period in one RK4 step of <= 10 ms, ~4x "
-                             "faster, metrics within 1e-6 (default: the spec's, else exact)")
+                             "fast: each control period in as few RK4 steps as keep them "
+                             "<= 10 ms (one instead of ten at the paper's rates), 3.5x less "
+                             "CPU, off by more than 1 %% near stability limits (README) "
+                             "(default: the spec's, else exact)")
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.set_defaults(handler=handle_sweep)
