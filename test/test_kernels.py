@@ -1,12 +1,15 @@
 # Copyright 2026 twmr developers
 # Licensed under the Apache License, Version 2.0 (see LICENSE).
-"""The plant math ``integrator.rk4_hold`` in its three uses, held together.
+"""The single run's math in its compiled uses, held together.
 
-Python floats (the single run) against numba's compiled lane loop (``twmr_sim.batch.kernels``,
-bit for bit) and against numpy arrays (``integrate_hold(..., xp=NUMPY)``, to 1e-12), for
-every disturbance kind, with and without wheel friction; its disturbance against
-``Disturbance.at`` through a textbook RK4; and the kernel's loading rules (numba missing or
-disabled, no writable cache folder).
+``integrator.rk4_hold``: Python floats (the single run) against numba's compiled lane loop
+(``twmr_sim.batch.kernels``, bit for bit) and against numpy arrays (``integrate_hold(...,
+xp=NUMPY)``, to 1e-12), for every disturbance kind, with and without wheel friction; its
+disturbance against ``Disturbance.at`` through a textbook RK4. The chunk kernel (controller,
+metrics and plant compiled into one loop) against ``run_offline``, sample by sample and bit
+for bit, for every law, switching function, limit and disturbance kind; threads and slices
+change no bit. The kernels' loading rules (numba missing or disabled, no writable cache
+folder, cache names).
 """
 from __future__ import annotations
 
@@ -16,14 +19,27 @@ import sys
 import numpy as np
 import pytest
 
+from twmr_control.core import controller
 from twmr_control.core.array_math import NUMPY, SCALAR
 from twmr_control.core.robot import RobotParameters
 from twmr_sim.batch import kernels
+from twmr_sim.batch.compiled import fault_streams, pack_chunk, pack_faults, simulate_compiled
+from twmr_sim.batch.engine import (
+    compiled_fits,
+    needs_single_run,
+    plant_steps,
+    run_batch,
+    run_single,
+)
 from twmr_sim.batch.plant import plant_hold
+from twmr_sim.offline.runner import run_offline
+from twmr_sim.offline.scenario import Scenario
+from twmr_sim.offline.timeseries import TIMESERIES_COLUMNS
 from twmr_sim.plant import integrator
 from twmr_sim.plant.disturbance import Disturbance, KINDS
 from twmr_sim.plant.dynamics import PlantCoefficients, state_derivative
 from twmr_sim.plant.integrator import integrate_hold
+from twmr_sim.plant.odometry import OdometryChannel, OdometryFaults
 
 LANES = 12
 HOLDS = 6          # control periods of 10 RK4 steps of 1 ms
@@ -214,3 +230,178 @@ def test_no_writable_cache_folder_compiles_without_cache(monkeypatch):
     with pytest.warns(RuntimeWarning, match='no writable cache folder.*NUMBA_CACHE_DIR'):
         compiled_square = kernels._jit(numba, square)
     assert compiled_square(3.0) == 9.0
+
+
+# --- the chunk kernel: controller, metrics and plant of a chunk in one compiled loop ------
+
+STRUCTURES = [
+    [],                                                    # the paper: ISMC, sign
+    ['controller_node.switching=tanh'],
+    ['controller_node.switching=sat'],
+    ['controller_node.torque_limit_nm=30.0', 'plant_node.torque_limit_nm=25.0'],
+    ['controller_node.law=computed_torque', 'plant_node.wheel_friction=0.05'],
+    ['controller_node.law=computed_torque_high_gain'],
+    ['plant_node.disturbance.kind=constant', 'plant_node.disturbance.offset=[0.2, -0.1]'],
+    ['plant_node.disturbance.kind=sinusoid', 'plant_node.disturbance.offset=[0.1, 0.0]',
+     'plant_node.disturbance.amplitude=[0.4, 0.3]', 'plant_node.disturbance.frequency_hz=0.7',
+     'plant_node.disturbance.phase_rad=1.0'],
+    ['plant_node.disturbance.kind=step', 'plant_node.disturbance.step=[0.3, -0.2]',
+     'plant_node.disturbance.step_time_s=1.005'],
+]
+# a second variant of each structure in the same chunk: other robot, gains and start
+OTHER = ['plant_node.robot.m_c=35.0', 'controller_node.model_scale.I_c=1.1',
+         'controller_node.gains.C1=8.0', 'controller_node.gains.Q=[12.0, 25.0]',
+         'plant_node.initial_pose.phi_deg=50.0']
+
+
+@pytest.fixture(scope='module')
+def chunk_kernel():
+    pytest.importorskip('numba')
+    kernel = kernels.chunk_kernel()
+    if kernel is None:
+        pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
+    return kernel
+
+
+@pytest.mark.parametrize('overrides', STRUCTURES)
+def test_chunk_kernel_follows_each_single_run_bit_for_bit(chunk_kernel, overrides):
+    """Sample by sample, each variant's state equals its run_offline row to the last bit."""
+    scenarios = [Scenario.load(overrides=overrides + extra, duration_s=3.0)
+                 for extra in ([], OTHER)]
+    singles = [run_offline(scenario).timeseries for scenario in scenarios]
+    columns = [TIMESERIES_COLUMNS.index(name) for name in ('x', 'y', 'phi', 'v', 'omega')]
+    chunk = pack_chunk(scenarios, *plant_steps(scenarios[0]))
+    for k in range(chunk.last + 1):
+        for lane, single in enumerate(singles):
+            assert np.array_equal(chunk.plant_state[:5, lane], single[k, columns]), (k, lane)
+        chunk_kernel(k, k + 1, *chunk)
+    assert np.all(chunk.failure == -1)
+    assert not np.array_equal(singles[0][-1], singles[1][-1])
+
+
+def test_parallel_kernel_and_slices_change_no_bit(chunk_kernel, monkeypatch):
+    scenarios = [Scenario.load(overrides=[f'controller_node.gains.C1={c1}',
+                                          f'plant_node.initial_pose.phi_deg={4 * c1}'],
+                               duration_s=11.0) for c1 in (6.0, 9.0, 12.0, 15.0, 18.0)]
+    steps = plant_steps(scenarios[0])
+    serial = simulate_compiled(chunk_kernel, scenarios, *steps)
+    monkeypatch.setattr('twmr_sim.batch.compiled.SLICE_STEPS', 7)
+    parallel = simulate_compiled(kernels.chunk_kernel(parallel=True), scenarios, *steps)
+    assert np.array_equal(serial[0], parallel[0]) and serial[2] == parallel[2]
+    assert all(m['error_rms_mm'] is not None for m in serial[2])
+
+
+def test_control_step_copy_compares_codes():
+    assert kernels._coded_names() == {'ISMC': 0, 'COMPUTED_TORQUE': 1, 'SIGN': 0, 'SAT': 1}
+    assert [kernels.STRUCTURE_CODES[name] for name in controller.LAWS] == [0, 1, 2]
+    assert [kernels.STRUCTURE_CODES[name] for name in controller.SWITCHING] == [0, 1, 2]
+
+
+def test_a_literal_law_name_in_control_step_is_refused(monkeypatch):
+    def control_step(state, config, t, measured, reference, xp):
+        return config.law == 'ismc'
+
+    monkeypatch.setattr(controller, 'control_step', control_step)
+    with pytest.raises(RuntimeError, match='literal.*ismc.*module constants'):
+        kernels._coded_names()
+
+
+def test_chunk_kernel_cache_is_named_after_its_sources(chunk_kernel):
+    digest = kernels.kernel_digest()
+    assert digest and chunk_kernel.py_func.__qualname__ == f'simulate_lanes_serial_{digest}'
+    assert digest == kernels._sources_digest(
+        [module.__file__ for module in kernels.KERNEL_SOURCES] + [kernels.__file__])
+    assert kernels._sources_digest([integrator.__file__, '/nonexistent/plant.py']) is None
+
+
+def test_without_numba_there_is_no_chunk_kernel(fresh_loader, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'numba', None)
+    monkeypatch.setattr(kernels, '_chunk_kernels', {})
+    assert kernels.chunk_kernel() is None
+
+
+# (overrides, the second variant's, whether the first's watchdog times out)
+FAULTS = [
+    (['plant_node.odom_noise.position_m=0.002', 'plant_node.odom_noise.heading_rad=0.003',
+      'plant_node.odom_noise.wheel_speed_rad_s=0.05'], ['plant_node.seed=4'], False),
+    (['plant_node.odom_latency_s=0.02', 'plant_node.odom_dropout=0.4',
+      'plant_node.command_timeout_s=0.03'], ['plant_node.odom_latency_s=0.05'], True),  # brake
+    (['plant_node.odom_dropout=0.5', 'plant_node.command_timeout_s=0.02',
+      'plant_node.timeout_action=zero', 'plant_node.torque_limit_nm=40.0'],
+     ['plant_node.seed=7', 'plant_node.command_timeout_s=0.05'], True),
+    (['plant_node.odom_dropout=0.6', 'plant_node.command_timeout_s=0.02',
+      'plant_node.brake_torque_nm=5.0', 'plant_node.disturbance.kind=sinusoid',
+      'plant_node.disturbance.amplitude=[0.4, 0.3]', 'plant_node.disturbance.frequency_hz=0.7'],
+     ['plant_node.command_timeout_s=0.0', 'plant_node.seed=2'], True),  # the second: no timeout
+]
+
+
+@pytest.fixture(scope='module')
+def fault_kernel():
+    pytest.importorskip('numba')
+    kernel = kernels.chunk_kernel(faults=True)
+    if kernel is None:
+        pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
+    return kernel
+
+
+@pytest.mark.parametrize('overrides, second, times_out', FAULTS)
+def test_fault_kernel_follows_each_faulty_single_run_bit_for_bit(fault_kernel, overrides,
+                                                                   second, times_out):
+    """Noisy, late, lost odometry and the watchdog: each state equals run_offline's."""
+    scenarios = [Scenario.load(overrides=overrides + extra, duration_s=3.0)
+                 for extra in ([], OTHER + second)]
+    singles = [run_offline(scenario) for scenario in scenarios]
+    columns = [TIMESERIES_COLUMNS.index(name) for name in ('x', 'y', 'phi', 'v', 'omega')]
+    chunk = pack_chunk(scenarios, *plant_steps(scenarios[0]))
+    faults = pack_faults(scenarios, scenarios[0].plant.step_ns)
+    for k in range(chunk.last + 1):
+        for lane, single in enumerate(singles):
+            assert np.array_equal(chunk.plant_state[:5, lane],
+                                  single.timeseries[k, columns]), (k, lane)
+        fault_kernel(k, k + 1, chunk.last, faults.period_ns, faults.step_ns, *chunk[1:],
+                     *faults[2:-1])
+    assert np.all(chunk.failure == -1)
+    for lane, single in enumerate(singles):
+        counts = single.faults
+        assert faults.counts[:, lane].tolist() == [
+            counts['odometry_published'], counts['odometry_dropped'],
+            counts['command_timeout_periods']]
+    assert (singles[0].faults['command_timeout_periods'] > 0) == times_out
+
+
+def test_fault_streams_are_the_channels_draws():
+    channel = OdometryChannel(OdometryFaults(position_sigma_m=1.0, heading_sigma_rad=1.0,
+                                             seed=11), 10_000_000, RobotParameters(**TABLE_1))
+    (stream,) = fault_streams([11], 5)
+    for k in range(5):
+        stamp, measured = channel.measure(k * 10_000_000, (0.0,) * 7)
+        assert list(measured[:3]) == list(stream[k, 1:4])
+
+
+def test_a_faulty_variant_that_blows_up_fails_alone(fault_kernel):
+    noisy = ['plant_node.odom_noise.position_m=0.001']
+    scenarios = [Scenario.load(overrides=noisy + extra, duration_s=3.0)
+                 for extra in (['controller_node.gains.Q=[500.0, 500.0]'], [])]
+    blown, fine = run_batch(scenarios)
+    assert not blown.ok and blown.failure.startswith('non-finite') and blown.failed_at_s < 2.0
+    assert fine == run_batch(scenarios[1:])[0] and fine.ok
+
+
+def test_accelerations_and_a_resting_reference_leave_the_compiled_kernel():
+    paper = Scenario.load(None, [], 12.0)
+    eight = Scenario.load(None, [], 12.0, scenario='figure_eight_1p0')
+    resting = Scenario.load(None, ['controller_node.accel_feedforward=false'],
+                            eight.trajectory.duration + 2.0, scenario='figure_eight_1p0')
+    assert compiled_fits(paper)
+    assert not compiled_fits(eight)        # its accelerations are fed forward
+    assert not compiled_fits(resting)      # time to goal within the run
+    [outcome] = run_batch([resting])
+    assert outcome.metrics is not None and outcome.metrics['time_to_goal_s'] is not None
+    assert outcome.metrics['time_to_goal_s'] == run_single(resting).metrics['time_to_goal_s']
+
+
+def test_velocity_input_variants_run_alone():
+    scenario = Scenario.load(None, [], 5.0, scenario='velocity_interface')
+    assert needs_single_run(scenario) and not needs_single_run(Scenario.load(None, [], 5.0))
+    assert run_batch([scenario]) == [run_single(scenario)]

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from twmr_control.core.errors import ParameterError
-from twmr_sim.batch.engine import DEFAULT_CHUNK
+from twmr_sim.batch.engine import DEFAULT_CHUNK, PRECISIONS
 from twmr_sim.cli.progress import on_terminal, progress
 from twmr_sim.offline.outputs import default_run_dir
 from twmr_sim.sweep.engines import ENGINES, run_sweep
@@ -29,7 +29,8 @@ def handle_sweep(args: argparse.Namespace) -> int:
     Raises:
         TwmrError: a bad spec or option, or an engine that cannot run.
     """
-    spec = load_spec(args.spec).with_options(args.variants, args.seed, args.duration)
+    spec = load_spec(args.spec).with_options(args.variants, args.seed, args.duration,
+                                             args.precision)
     if args.scheduler and args.engine != 'dask':
         raise ParameterError('--scheduler: expected --engine dask, '
                              f'got --engine {args.engine}')
@@ -79,5 +80,11 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--workers', type=int, default=None, metavar='W',
                         help='local: worker processes (default: the CPU count; 1 = this '
                              'process); dask LocalCluster: workers (default 2)')
+    parser.add_argument('--precision', choices=PRECISIONS, default=None,
+                        help="exact: each variant equals its single run to the last bit; "
+                             "fast: each control period in as few RK4 steps as keep them "
+                             "<= 10 ms (one instead of ten at the paper's rates), 3.5x less "
+                             "CPU, off by more than 1 %% near stability limits (README) "
+                             "(default: the spec's, else exact)")
     parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.set_defaults(handler=handle_sweep)
