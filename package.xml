@@ -26,6 +26,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-apsw</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-pip</test_depend>
