@@ -9,11 +9,23 @@ from typing import Any, Callable, Dict, Sequence
 import pytest
 from rclpy.executors import Executor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
+from twmr_control.core.trajectory import ReferencePoint
 from twmr_control.ros.controller_node import STATE_FIELDS
 
 DEADLINE_S = 30.0
+QUIET_S = 0.3  # a message that was going to come would have come by then
+PERIOD_NS = 10_000_000
+# A test driver's QoS: the contract topics' (deep, reliable) and the latched reference's.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# one reference, carried forward by the controller: R at t0, straight along x at 50 mm/s
+REFERENCE = ReferencePoint(0.25, 0.40, 0.0, 0.05, 0.0)
 
 
 def spin_until(executor: Executor, predicate: Callable[[], bool], what: Any,

@@ -110,13 +110,22 @@ def stacked(plants, disturbances):
     return coefficients, disturbance
 
 
-@pytest.fixture(scope='module')
-def compiled():
+def require(load):
+    """The kernel ``load()`` gives, for the three kernel fixtures.
+
+    Skips only where numba is absent or disabled on purpose (``make venv`` installs the
+    ``fast`` extra, so ``make test`` runs these tests).
+    """
     pytest.importorskip('numba')
-    kernel = kernels.batch_hold()
+    kernel = load()
     if kernel is None:
         pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
     return kernel
+
+
+@pytest.fixture(scope='module')
+def compiled():
+    return require(kernels.batch_hold)
 
 
 @pytest.mark.parametrize('friction', [0.0, 0.6])
@@ -256,11 +265,7 @@ OTHER = ['plant_node.robot.m_c=35.0', 'controller_node.model_scale.I_c=1.1',
 
 @pytest.fixture(scope='module')
 def chunk_kernel():
-    pytest.importorskip('numba')
-    kernel = kernels.chunk_kernel()
-    if kernel is None:
-        pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
-    return kernel
+    return require(kernels.chunk_kernel)
 
 
 @pytest.mark.parametrize('overrides', STRUCTURES)
@@ -338,11 +343,7 @@ FAULTS = [
 
 @pytest.fixture(scope='module')
 def fault_kernel():
-    pytest.importorskip('numba')
-    kernel = kernels.chunk_kernel(faults=True)
-    if kernel is None:
-        pytest.skip('the compiled kernel is disabled here (TWMR_NUMBA=0 or NUMBA_DISABLE_JIT)')
-    return kernel
+    return require(lambda: kernels.chunk_kernel(faults=True))
 
 
 @pytest.mark.parametrize('overrides, second, times_out', FAULTS)

@@ -23,8 +23,18 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import shut_down, spin_for, spin_until, state_of
+from rclpy.qos import ReliabilityPolicy
+from ros_helpers import (
+    LATCHED,
+    PERIOD_NS,
+    QUIET_S,
+    REFERENCE,
+    RELIABLE,
+    shut_down,
+    spin_for,
+    spin_until,
+    state_of,
+)
 from std_msgs.msg import Bool, Float64MultiArray
 
 from twmr_control.core.controller import control_step, ControllerState, Measurement
@@ -36,15 +46,6 @@ from twmr_control.ros.conversions import fill_odometry, read_odometry
 from twmr_sim.errors import SimulationError
 from twmr_sim.ros.plant_node import PlantNode
 
-QUIET_S = 0.3  # a message that was going to come would have come by then
-PERIOD_NS = 10_000_000
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# one reference, carried forward by the controller: R at t0, straight along x at 50 mm/s
-REFERENCE = ReferencePoint(0.25, 0.40, 0.0, 0.05, 0.0)
 LONG_TIMEOUT = Parameter('odom_timeout_s', value=60.0)  # never, unless a test wants it
 
 

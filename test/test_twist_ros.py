@@ -13,26 +13,24 @@ import numpy as np
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_helpers import shut_down, spin_for, spin_until
+from ros_helpers import (
+    LATCHED,
+    PERIOD_NS,
+    QUIET_S,
+    REFERENCE,
+    RELIABLE,
+    shut_down,
+    spin_for,
+    spin_until,
+)
 
 from twmr_control.core.controller import Measurement
-from twmr_control.core.trajectory import ReferencePoint
 from twmr_control.core.velocity_command import twist_step, VelocityLimiter
 from twmr_control.ros.controller_node import ControllerNode
 from twmr_control.ros.conversions import fill_odometry, read_twist
 from twmr_sim.offline.runner import run_offline, TIMESERIES_COLUMNS
 from twmr_sim.offline.scenario import Scenario
 from twmr_sim.ros.graph import run_graph
-
-PERIOD_NS = 10_000_000
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-REFERENCE = ReferencePoint(0.25, 0.40, 0.0, 0.05, 0.0)
-QUIET_S = 0.3
 
 
 def measured_at(k: int) -> Tuple[float, float, float, float, float]:
