@@ -3,6 +3,7 @@
 """The player: rosbag2's own bags and ours, timing, rate, clock, offset, remap, loop, split."""
 from __future__ import annotations
 
+from dataclasses import fields, MISSING
 import os
 from pathlib import Path
 import statistics
@@ -367,6 +368,17 @@ def test_topic_with_missing_type_is_skipped(ros_context, tmp_path, collector_fac
 def test_player_node_parameters_override_arguments(ros_context, fixtures_dir):
     from rclpy.parameter import Parameter
 
+    given = PlayOptions(rate=3.0, loop=True, start_offset=0.5, topics=('/topic',),
+                        remap=(('/topic', '/renamed'),), clock_hz=10.0, wait_for_subscribers=2,
+                        wait_timeout=1.5, default_depth=7, wait_for_all_acked=0.0)
+    assert all(getattr(given, f.name) != f.default for f in fields(PlayOptions)
+               if f.default is not MISSING)  # every option, as a default of its parameter
+    node = PlayerNode(fixtures_dir / 'talker', given, context=ros_context)
+    try:
+        assert node.options == given
+    finally:
+        node.destroy_node()
+
     node = PlayerNode(fixtures_dir / 'talker', PlayOptions(rate=3.0), context=ros_context,
                       parameter_overrides=[Parameter('topics', value=['/topic']),
                                            Parameter('clock_hz', value=10.0)])
@@ -477,14 +489,61 @@ def burst_bag(folder):
     return folder
 
 
-def test_a_burst_replay_reaches_a_reliable_subscriber_whole(tmp_path, collector_factory):
-    """A burst replay reaches a reliable subscriber whole, and in order.
+# A subscriber in a process of its own: reliable, KEEP_ALL (a reader of a burst must keep
+# what it has not taken yet); prints "ready" once subscribed, then how many messages came
+# and whether they came in order (all of them, or none for COUNTER_TIMEOUT_S).
+COUNTER = """
+import sys, time
+import rclpy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+total, quiet_s = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node('burst_counter', enable_rosout=False)
+got = []
+node.create_subscription(String, '/chatter', lambda m: got.append(m.data), QoSProfile(
+    history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
+print('ready', flush=True)
+last = time.monotonic()
+while len(got) < total and time.monotonic() - last < quiet_s:
+    count = len(got)
+    rclpy.spin_once(node, timeout_sec=0.05)
+    if len(got) != count:
+        last = time.monotonic()
+print(len(got), got == [str(i) for i in range(len(got))], flush=True)
+"""
+COUNTER_TIMEOUT_S = 20.0
 
-    5000 messages due within 5 ms: the player waits after each for every subscriber's
-    acknowledgement (``wait_for_all_acked``, on by default), so none is overwritten in its
-    publisher's history before the subscriber has it; the subscriber keeps all it has not
-    taken yet (KEEP_ALL), as a reader of a burst must.
+
+def test_a_burst_replay_reaches_a_subscriber_in_another_process_whole(tmp_path, ros_context):
+    """5000 messages due within 5 ms reach a reliable subscriber of another process, in order.
+
+    Across processes the acknowledgements come back far slower than the burst is due: with
+    the recorded depth (100) the publisher overwrote ~45 % of it, and without the wait at
+    the end the subscriber missed the last few hundred (the publisher was gone before the
+    repairs). KEEP_ALL and ``wait_for_all_acked`` deliver all 5000 (player_node).
     """
+    env = os.environ.copy()  # ROS_DOMAIN_ID and localhost discovery from conftest
+    env['PYTHONPATH'] = os.pathsep.join([str(PROJECT_ROOT)] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    counter = subprocess.Popen([sys.executable, '-c', COUNTER, str(BURST),
+                                str(COUNTER_TIMEOUT_S)], env=env, cwd=tmp_path,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert counter.stdout.readline().strip() == 'ready', counter.stderr.read()
+        stats = play_bag(burst_bag(tmp_path / 'burst'), PlayOptions(wait_for_subscribers=1),
+                         context=ros_context)
+        output, errors = counter.communicate(timeout=COUNTER_TIMEOUT_S + DEADLINE_S)
+    finally:
+        counter.kill()
+        counter.wait()
+    assert stats.subscribers_matched and stats.published == {'/chatter': BURST}
+    assert stats.unacked == 0
+    assert output.split() == [str(BURST), 'True'], errors
+
+
+def test_a_burst_replay_reaches_a_reliable_subscriber_whole(tmp_path, collector_factory):
+    """The same burst to a subscriber of this process (Fast DDS delivers it in-process)."""
     keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                           reliability=ReliabilityPolicy.RELIABLE)
     collector = collector_factory({'/chatter': 'std_msgs/msg/String'}, keep_all)

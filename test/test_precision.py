@@ -5,12 +5,14 @@
 ``fast`` integrates each control period in as few RK4 steps as keep them <= 10 ms (at the
 paper's rates one step instead of ten). On the shipped robustness sweep (all 1000 variants,
 the full path) every variant keeps its error RMS and max within 1 % and its settling times
-within one control period of ``exact``. ``exact`` stays the default: on gains.yaml a few
-variants near the sampled loop's stability limit (Ts·Q ≈ 2) react to any change of the
-plant's steps by more than that (README, "Monte Carlo sweeps").
+within one control period of ``exact``, which is why that spec takes ``fast``. ``exact``
+stays the engine's default: on gains.yaml a few variants near the sampled loop's stability
+limit (Ts·Q ≈ 2) react to any change of the plant's steps by more than that, two of them
+even to a one-ulp change of libm's sin and cos (README, "Monte Carlo sweeps").
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -29,10 +31,10 @@ SWEEPS = Path(__file__).resolve().parents[1] / 'config' / 'sweeps'
 
 def test_fast_keeps_every_robustness_variant_within_one_percent_of_exact():
     spec = load_spec(SWEEPS / 'robustness.yaml')
-    assert spec.variants == 1000 and spec.duration_s is None and spec.precision == 'exact'
+    assert spec.variants == 1000 and spec.duration_s is None and spec.precision == 'fast'
     period = Scenario.from_parameters(spec.base_files()).control_period_ns * 1e-9
-    exact = run_sweep(spec, workers=1)
-    fast = run_sweep(spec.with_options(precision='fast'), workers=1)
+    exact = run_sweep(spec.with_options(precision='exact'), workers=1)
+    fast = run_sweep(spec, workers=1)
     for index, (reference, outcome) in enumerate(zip(exact.outcomes, fast.outcomes)):
         assert reference.ok and outcome.ok, (index, reference.failure, outcome.failure)
         for key in ('error_rms_mm', 'error_max_mm'):
@@ -94,5 +96,7 @@ def test_spec_and_command_line_take_the_precision(tmp_path, capsys):
     assert main(['sweep', str(spec_path), '--precision', 'fast', '--workers', '1', '--quiet',
                  '--out', str(tmp_path / 'out')]) == 0
     assert '2 variants: 2 ok' in capsys.readouterr().out
+    summary = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    assert summary['precision'] == 'fast'
     with pytest.raises(SystemExit):
         main(['sweep', str(spec_path), '--precision', 'rough'])

@@ -92,8 +92,9 @@ def plant_path(request, monkeypatch):
 
 @pytest.fixture(scope='module')
 def robustness_sweep():
-    """The shipped robustness spec, shortened: 12 variants × 12 s."""
-    spec = load_spec(SWEEPS / 'robustness.yaml').with_options(variants=12, duration_s=SHORT)
+    """The shipped robustness spec, shortened: 12 variants × 12 s, in ``exact`` precision."""
+    spec = load_spec(SWEEPS / 'robustness.yaml').with_options(variants=12, duration_s=SHORT,
+                                                              precision='exact')
     return run_sweep(spec, workers=1, chunk=5)
 
 
@@ -345,6 +346,8 @@ def test_cli_writes_csv_summary_and_parquet(tmp_path):
     assert len(rows) == 5
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['seed'] == 5 and summary['duration_s'] == 11.0
+    assert summary['precision'] == 'exact'
+    assert 'precision exact' in (out / 'summary.md').read_text()
     assert summary['ok'] + summary['failed'] == 5
     assert set(summary['quantiles']['error_rms_mm']) == {'n', 'none', 'p5', 'p50', 'p95'}
     assert (out / 'summary.md').read_text().startswith('# Sweep')

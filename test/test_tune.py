@@ -19,6 +19,7 @@ from twmr_control.core.errors import ParameterError
 from twmr_control.core.parameters import read_parameter_file
 from twmr_sim.batch.engine import VariantOutcome
 from twmr_sim.cli.main import main
+from twmr_sim.sweep import engines
 from twmr_sim.sweep.engines import run_sweep, SweepResult
 from twmr_sim.tune.cost import cost_of, CostSpec, FAILED_ERROR_MM
 from twmr_sim.tune.spec import load_tune_spec, parse_tune_spec
@@ -142,6 +143,23 @@ def test_cmaes_is_seeded_too():
     assert [[t.values, t.cost] for t in runs[0].trials] == [
         [t.values, t.cost] for t in runs[1].trials]
     assert [t.origin for t in runs[0].trials] == ['base', 'cmaes', 'cmaes', 'cmaes']
+
+
+def test_trials_on_one_pool_of_two_workers_equal_those_in_this_process(monkeypatch):
+    started = []
+    original = engines.WorkerPool.__init__
+
+    def counted(self, workers):
+        started.append(workers)
+        original(self, workers)
+
+    monkeypatch.setattr(engines.WorkerPool, '__init__', counted)
+    spec = parse_tune_spec(tune_document(trials=2)).with_options(variants=4)
+    pooled, alone = run_tune(spec, workers=2), run_tune(spec, workers=1)
+    assert started == [2]    # one pool for the base and both trials
+    assert pooled.workers == 2 and alone.workers == 1
+    assert [[t.values, t.cost] for t in pooled.trials] == [
+        [t.values, t.cost] for t in alone.trials]
 
 
 def test_failed_variants_count_as_one_metre_and_invalid_ones_not_at_all():

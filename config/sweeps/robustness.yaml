@@ -9,6 +9,12 @@ description: >-
 # base: ../paper.yaml             # ROS 2 parameter file; default: the installed config/paper.yaml
 variants: 1000
 seed: 2026
+# One RK4 step per 10 ms control period instead of ten (twmr_sim.batch.engine.plant_steps):
+# 3.5x less CPU. test_precision.py runs these 1000 variants in both precisions and holds
+# every error RMS and max to 1 % and every settling time to one period of `exact` (they
+# agree to ~5e-7). Edit the distributions and that check no longer covers them: run
+# `--precision exact` (bitwise equal to single runs) to compare.
+precision: fast
 set:                              # fixed for every variant, like --set
   plant_node.disturbance.kind: sinusoid   # f = offset + amplitude sin(2 pi f t + phase)
 parameters:

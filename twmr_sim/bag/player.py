@@ -94,10 +94,10 @@ class PlayOptions:
             has this many matched subscribers, or ``wait_timeout`` passed; 0: do not wait.
         wait_timeout: Longest wait for subscribers [s].
         default_depth: Publisher history depth where the bag records none (depth 0).
-        wait_for_all_acked: After each message on a reliable topic with subscribers, wait
-            up to this long [s] until every subscriber has acknowledged it, so that a
-            replay at any rate loses nothing to a reliable subscriber (rosbag2's
-            ``--wait-for-all-acked``); 0: do not wait.
+        wait_for_all_acked: After the last message, wait up to this long [s] until every
+            subscriber of a reliable topic has acknowledged all its messages, so that none
+            misses the tail (rosbag2's ``--wait-for-all-acked``); 0: do not wait. Reliable
+            volatile topics are published KEEP_ALL, so nothing before is overwritten.
     """
 
     rate: float = 1.0
@@ -109,7 +109,7 @@ class PlayOptions:
     wait_for_subscribers: int = 0
     wait_timeout: float = 5.0
     default_depth: int = 100
-    wait_for_all_acked: float = 1.0
+    wait_for_all_acked: float = 5.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -286,7 +286,7 @@ SCHEMA = Schema(NODE_NAME, [
           'Publisher depth where the bag records none [messages]', low=1, high=MAX_COUNT,
           read_only=True),
     Param('wait_for_all_acked', 'double', _PLAY_DEFAULTS.wait_for_all_acked,
-          'Wait up to this long [s] after each reliable message until every subscriber '
-          'acknowledged it (lossless at any rate); 0: do not wait', low=0.0,
+          'After the last message, wait up to this long [s] until every subscriber of a '
+          'reliable topic acknowledged all of it; 0: do not wait', low=0.0,
           high=MAX_WAIT_TIMEOUT, read_only=True),
 ])

@@ -12,7 +12,7 @@ bag that cannot be played.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 import gc
 from pathlib import Path
 import sys
@@ -69,8 +69,8 @@ class PlayStats:
         max_lateness_s: Largest delay of a publication after its due time [s].
         subscribers_matched: Whether the wait for subscribers ended with all of them matched.
         stopped: Playback ended by the stop signal.
-        unacked: Reliable messages not acknowledged by every subscriber within
-            ``wait_for_all_acked`` (a subscriber may have lost them).
+        unacked: Reliable topics whose subscribers had not all acknowledged every message
+            ``wait_for_all_acked`` after the end (one of them may miss the tail).
     """
 
     published: dict[str, int] = field(default_factory=dict)
@@ -90,8 +90,18 @@ class PlayStats:
 
 
 def _qos_profile(reliable: bool, transient_local: bool, depth: int) -> QoSProfile:
+    """Return a played topic's publisher profile.
+
+    Reliable volatile topics keep every message until each subscriber has acknowledged it
+    (KEEP_ALL): a burst due faster than the acknowledgements come back then waits in the
+    publisher (``publish`` blocks while its history is full) instead of being overwritten,
+    which across processes lost ~45 % of a 5000-message burst at depth 100. Transient local
+    topics keep their last ``depth`` for late joiners; best effort ones have nothing to wait
+    for.
+    """
+    keep_all = reliable and not transient_local
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST, depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local
         else DurabilityPolicy.VOLATILE)
@@ -135,12 +145,11 @@ class PlayerNode(Node):
     def _configure(self, bag: 'Optional[str | Path | BagReader]', options: PlayOptions
                    ) -> None:
         given_reader = bag if isinstance(bag, BagReader) else None
+        # every option is a parameter of the same name, its value the default
         values = declare_schema(self, SCHEMA, {
+            **{option.name: getattr(options, option.name) for option in fields(PlayOptions)},
             'bag': str(given_reader.path if given_reader else (bag or '')),
-            'rate': options.rate, 'loop': options.loop, 'start_offset': options.start_offset,
-            'topics': list(options.topics), 'remap': [f'{a}:={b}' for a, b in options.remap],
-            'clock_hz': options.clock_hz, 'wait_for_subscribers': options.wait_for_subscribers,
-            'wait_timeout': options.wait_timeout, 'default_depth': options.default_depth})
+            'topics': list(options.topics), 'remap': [f'{a}:={b}' for a, b in options.remap]})
         bag_value = values.pop('bag')
         try:
             self.options = PlayOptions(**{**values, 'topics': tuple(values['topics']),
@@ -278,9 +287,6 @@ class PlayerNode(Node):
                     publisher = self._bag_publishers[message.topic]
                     publisher.publish(message.data)
                     stats.published[message.topic] += 1
-                    if message.topic in self._acked and publisher.get_subscription_count() \
-                            and not publisher.wait_for_all_acked(ack_timeout):
-                        stats.unacked += 1
                 lateness = time.monotonic() - due
                 if lateness > stats.max_lateness_s:
                     stats.max_lateness_s = lateness
@@ -291,6 +297,11 @@ class PlayerNode(Node):
                 stats.stopped = True
                 break
         stats.wall_time_s = time.monotonic() - begin
+        for name in self._acked:  # the tail, before the publishers go (as rosbag2)
+            publisher = self._bag_publishers[name]
+            if publisher.get_subscription_count() and not publisher.wait_for_all_acked(
+                    ack_timeout):
+                stats.unacked += 1
         return stats
 
 

@@ -70,10 +70,10 @@ def register(subparsers: Any) -> None:
                       help='before playing, wait for N subscribers on every topic')
     play.add_argument('--wait-timeout', type=float, default=5.0, metavar='S',
                       help='longest wait for subscribers (default 5)')
-    play.add_argument('--wait-for-all-acked', type=float, default=1.0, metavar='S',
-                      help='after each reliable message wait up to S seconds until every '
-                           'subscriber acknowledged it, so nothing is lost at any rate '
-                           '(default 1; 0: do not wait)')
+    play.add_argument('--wait-for-all-acked', type=float, default=None, metavar='S',
+                      help='after the last message wait up to S seconds until every '
+                           'subscriber of a reliable topic acknowledged all of it (default '
+                           "PlayOptions': 5; 0: do not wait)")
     play.set_defaults(handler=_play)
 
 
@@ -116,12 +116,13 @@ def _play(args: argparse.Namespace) -> int:
     from twmr_sim.bag.reader import BagReader
     from twmr_sim.errors import BagError
 
+    given = {} if args.wait_for_all_acked is None else {
+        'wait_for_all_acked': args.wait_for_all_acked}
     options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                           topics=tuple(args.topics or ()), remap=tuple(args.remap or ()),
                           clock_hz=args.clock or 0.0,
                           wait_for_subscribers=args.wait_for_subscribers,
-                          wait_timeout=args.wait_timeout,
-                          wait_for_all_acked=args.wait_for_all_acked)
+                          wait_timeout=args.wait_timeout, **given)
     reader = BagReader(args.bag)
     if options.topics:
         reader.require_topics(options.topics)
@@ -145,4 +146,9 @@ def _play(args: argparse.Namespace) -> int:
           f'{skipped}', file=sys.stdout)
     if reader.warning:
         print(f'twmr play: warning: {reader.warning}', file=sys.stderr)
+    if stats.unacked:
+        print(f'twmr play: warning: {stats.unacked} reliable topic(s) not acknowledged by '
+              f'every subscriber {options.wait_for_all_acked:g} s after the last message; '
+              'a subscriber may miss their last messages (--wait-for-all-acked)',
+              file=sys.stderr)
     return 0

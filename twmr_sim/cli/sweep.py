@@ -46,7 +46,7 @@ def handle_sweep(args: argparse.Namespace) -> int:
           f"{summary['invalid']} invalid; median settling 1cm/1deg "
           f"{cell_text(q['settling_time_s.1cm_1deg']['p50'])} s, median error RMS "
           f"{cell_text(q['error_rms_mm']['p50'])} mm; {result.wall_s:.1f} s "
-          f"({summary['variants_per_s'] or 0:.1f} variants/s)")
+          f"({summary['variants_per_s'] or 0:.1f} variants/s, {spec.precision})")
     print(f'outputs in {out}/')
     return 0
 

@@ -87,8 +87,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--chunk', type=int, default=None, metavar='K',
                         help=f'at most K variants per task and batch (default {DEFAULT_CHUNK})')
     parser.add_argument('--engine', choices=ENGINES, default='local',
-                        help='local: this machine (default; a process pool per trial when '
-                             'workers > 1); dask: a Dask cluster (pip install .[cluster])')
+                        help='local: this machine (default; one process pool for every '
+                             'trial when workers > 1); dask: a Dask cluster (pip install '
+                             '.[cluster])')
     parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
                         help='dask: address of a running scheduler, e.g. tcp://10.0.0.5:8786 '
                              '(default: one LocalCluster on this machine for every trial)')

@@ -166,7 +166,8 @@ def _balanced_chunk(count: int, chunk: Optional[int], workers: int) -> int:
 
 def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = None,
               scheduler: Optional[str] = None, chunk: Optional[int] = None,
-              progress: Optional[ProgressCallback] = None) -> SweepResult:
+              progress: Optional[ProgressCallback] = None,
+              pool: Optional[WorkerPool] = None) -> SweepResult:
     """Run every variant of ``spec``.
 
     Args:
@@ -177,6 +178,8 @@ def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = N
         scheduler: address of a running Dask scheduler (dask engine only).
         chunk: at most this many variants per task and batch (default 1000).
         progress: called with the number of variants (fractional) just completed.
+        pool: local: run on these workers (``workers`` is then theirs) instead of starting
+            a pool for this sweep.
 
     Returns:
         The variants' values and outcomes, in variant order.
@@ -191,15 +194,17 @@ def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = N
     if engine == 'local':
         if scheduler:
             raise ParameterError('--scheduler: expected --engine dask, got --engine local')
-        count = (os.cpu_count() or 1) if workers is None else integer('--workers', workers,
-                                                                      minimum=1)
+        count = pool.workers if pool is not None else local_workers(workers)
         chunk_size = _balanced_chunk(len(values), chunk, count)
         tasks = make_tasks(spec, values, chunk_size)
         count = min(count, len(tasks))
         if count == 1:
             pairs = [pair for task in tasks for pair in run_chunk(task, progress)]
+        elif pool is not None:
+            pairs = pool.run(tasks, progress)
         else:
-            pairs = _run_pool(tasks, count, progress)
+            with WorkerPool(count) as own:
+                pairs = own.run(tasks, progress)
     else:
         pairs, count, chunk_size = _run_dask(spec, values, workers, scheduler, chunk, progress)
     wall = time.perf_counter() - started
@@ -212,30 +217,53 @@ def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = N
                        chunk_size, peak)
 
 
-def _run_pool(tasks: Sequence[ChunkTask], workers: int,
-              progress: Optional[ProgressCallback]) -> List[Tuple[int, VariantOutcome]]:
-    """Run the tasks in a pool of ``workers`` spawned processes.
+class WorkerPool:
+    """Spawned worker processes that run the chunks of one sweep after another.
 
-    Returns:
-        (variant number, outcome) pairs, in task order.
+    Kept over several sweeps (a tuner's trials), its workers keep their imports and loaded
+    kernels (~1 s of start per sweep otherwise). A context manager; ``run_sweep(pool=)``.
+
+    Args:
+        workers: processes, >= 1.
     """
-    context = multiprocessing.get_context('spawn')
-    progress_queue = context.Queue()
-    pairs: List[Tuple[int, VariantOutcome]] = []
 
-    def drain() -> None:
-        while True:
-            try:
-                amount = progress_queue.get_nowait()
-            except queue.Empty:
-                return
-            if progress is not None:
-                progress(amount)
+    def __init__(self, workers: int) -> None:
+        self.workers = integer('--workers', workers, minimum=1)
+        context = multiprocessing.get_context('spawn')
+        self._progress = context.Queue()
+        self._executor = concurrent.futures.ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=context, initializer=_init_pool_worker,
+            initargs=(self._progress,))
 
-    with concurrent.futures.ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_init_pool_worker,
-            initargs=(progress_queue,)) as pool:
-        futures = [pool.submit(_run_pool_task, task) for task in tasks]
+    def __enter__(self) -> 'WorkerPool':
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the workers (tasks not started are cancelled)."""
+        self._executor.shutdown(cancel_futures=True)
+
+    def run(self, tasks: Sequence[ChunkTask], progress: Optional[ProgressCallback]
+            ) -> List[Tuple[int, VariantOutcome]]:
+        """Run the tasks on the workers.
+
+        Returns:
+            (variant number, outcome) pairs, in task order.
+        """
+        pairs: List[Tuple[int, VariantOutcome]] = []
+
+        def drain() -> None:
+            while True:
+                try:
+                    amount = self._progress.get_nowait()
+                except queue.Empty:
+                    return
+                if progress is not None:
+                    progress(amount)
+
+        futures = [self._executor.submit(_run_pool_task, task) for task in tasks]
         try:
             pending = set(futures)
             while pending:
@@ -249,8 +277,18 @@ def _run_pool(tasks: Sequence[ChunkTask], workers: int,
             raise
         for future in futures:
             pairs.extend(future.result())
-    drain()
-    return pairs
+        drain()
+        return pairs
+
+
+def local_workers(workers: Optional[int]) -> int:
+    """Return the local engine's process count: ``workers``, or the CPU count for None.
+
+    Raises:
+        ParameterError: ``workers`` < 1, naming ``--workers``.
+    """
+    return (os.cpu_count() or 1) if workers is None else integer('--workers', workers,
+                                                                 minimum=1)
 
 
 def _run_dask(spec: SweepSpec, values: Sequence[Values], workers: Optional[int],

@@ -82,6 +82,7 @@ def sweep_summary(result: SweepResult) -> Dict[str, Any]:
         'variants': len(result.outcomes),
         'seed': spec.seed,
         'duration_s': duration,
+        'precision': spec.precision,
         'engine': result.engine,
         'workers': result.workers,
         'chunk_size': result.chunk_size,
@@ -127,8 +128,9 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         f"{summary['duration_s']:g} s each): {summary['ok']} ok, "
         f"{summary['failed']} failed, {summary['invalid']} invalid.",
         f"Engine {summary['engine']}, {summary['workers']} worker(s), chunks of "
-        f"{summary['chunk_size']}: {summary['wall_s']:.1f} s wall "
-        f"({summary['variants_per_s'] or 0:.1f} variants/s).", '',
+        f"{summary['chunk_size']}, precision {summary['precision']}: "
+        f"{summary['wall_s']:.1f} s wall ({summary['variants_per_s'] or 0:.1f} variants/s).",
+        '',
         '| metric (variants that ran through) | 5 % | 50 % | 95 % | none |',
         '| --- | ---: | ---: | ---: | ---: |']
     for name, q in summary['quantiles'].items():
@@ -137,9 +139,12 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
     lines += ['', '"none": not settled by the end (settling times; counted as +∞ in the '
               'quantiles).', '']
     if summary['failures']:
+        exactly = ('' if summary['precision'] == 'exact' else
+                   '; this sweep ran in `fast` precision, the single run takes the plant\'s '
+                   'own steps, as `--precision exact` does')
         lines += ['## Failures', '',
                   'Each reproduces alone with `twmr run --offline` and these `--set`s '
-                  '(plus the spec\'s `set`).', '']
+                  f'(plus the spec\'s `set`){exactly}.', '']
         for failure in summary['failures']:
             at = ('' if failure['failed_at_s'] is None
                   else f" at t = {failure['failed_at_s']:g} s")

@@ -21,7 +21,7 @@ import warnings
 from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.core.validation import choice, integer
 from twmr_sim.offline.scenario import Scenario
-from twmr_sim.sweep.engines import ENGINES, run_sweep, SweepResult
+from twmr_sim.sweep.engines import ENGINES, local_workers, run_sweep, SweepResult, WorkerPool
 from twmr_sim.tune.cost import cost_of, CostParts
 from twmr_sim.tune.spec import TuneSpec
 
@@ -217,6 +217,9 @@ def run_tune(spec: TuneSpec, engine: str = 'local', workers: Optional[int] = Non
     with contextlib.ExitStack() as stack:
         address = stack.enter_context(_dask_scheduler(scheduler, workers)) \
             if engine == 'dask' else None
+        # local: one pool for every trial (its workers keep their kernels loaded)
+        pool = stack.enter_context(WorkerPool(local_workers(workers))) \
+            if engine == 'local' and local_workers(workers) > 1 else None
         stack.enter_context(_quiet(optuna))
         trials: List[TrialRecord] = []
 
@@ -225,7 +228,7 @@ def run_tune(spec: TuneSpec, engine: str = 'local', workers: Optional[int] = Non
             scale = 1.0 / spec.sweep.variants
             result = run_sweep(spec.candidate(values), engine=engine,
                                workers=workers if address is None else None,
-                               scheduler=address, chunk=chunk,
+                               scheduler=address, chunk=chunk, pool=pool,
                                progress=None if progress is None
                                else (lambda amount: progress(amount * scale)))
             return (TrialRecord(len(trials), origin, dict(values),
