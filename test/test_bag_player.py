@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import fields, MISSING
 import os
 from pathlib import Path
+import signal
 import statistics
 import subprocess
 import sys
@@ -479,19 +480,20 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 BURST = 5000
 
 
-def burst_bag(folder):
-    """A bag of BURST messages 1 µs apart: 5 ms of bag time."""
+def burst_bag(folder, count=BURST):
+    """A bag of ``count`` messages 1 µs apart: 5 ms of bag time for BURST."""
     with BagWriter(folder) as writer:
         chatter = writer.add_topic('/chatter', 'std_msgs/msg/String')
-        for i in range(BURST):
+        for i in range(count):
             writer.write(chatter, 1_000_000_000 + 1_000 * i,
                          serialize_message(String(data=f'{i}')))
     return folder
 
 
 # A subscriber in a process of its own: reliable, KEEP_ALL (a reader of a burst must keep
-# what it has not taken yet); prints "ready" once subscribed, then how many messages came
-# and whether they came in order (all of them, or none for COUNTER_TIMEOUT_S).
+# what it has not taken yet); prints "ready" once subscribed and "first" at the first
+# message, then how many messages came and whether each came after the ones before (all
+# of them, or none for the quiet time).
 COUNTER = """
 import sys, time
 import rclpy
@@ -501,7 +503,11 @@ total, quiet_s = int(sys.argv[1]), float(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node('burst_counter', enable_rosout=False)
 got = []
-node.create_subscription(String, '/chatter', lambda m: got.append(m.data), QoSProfile(
+def take(message):
+    if not got:
+        print('first', flush=True)
+    got.append(int(message.data))
+node.create_subscription(String, '/chatter', take, QoSProfile(
     history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
 print('ready', flush=True)
 last = time.monotonic()
@@ -510,9 +516,23 @@ while len(got) < total and time.monotonic() - last < quiet_s:
     rclpy.spin_once(node, timeout_sec=0.05)
     if len(got) != count:
         last = time.monotonic()
-print(len(got), got == [str(i) for i in range(len(got))], flush=True)
+print(len(got), got == sorted(set(got)), flush=True)
 """
 COUNTER_TIMEOUT_S = 20.0
+
+
+def start_counter(folder, total, quiet_s):
+    """Start COUNTER for ``total`` messages in a child process; return it once subscribed."""
+    env = os.environ.copy()  # ROS_DOMAIN_ID and localhost discovery from conftest
+    env['PYTHONPATH'] = os.pathsep.join([str(PROJECT_ROOT)] + [
+        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
+    counter = subprocess.Popen([sys.executable, '-c', COUNTER, str(total), str(quiet_s)],
+                               env=env, cwd=folder, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    if counter.stdout.readline().strip() != 'ready':
+        counter.kill()
+        pytest.fail(f'the counting subscriber did not start: {counter.communicate()[1]}')
+    return counter
 
 
 def test_a_burst_replay_reaches_a_subscriber_in_another_process_whole(tmp_path, ros_context):
@@ -523,23 +543,74 @@ def test_a_burst_replay_reaches_a_subscriber_in_another_process_whole(tmp_path, 
     the end the subscriber missed the last few hundred (the publisher was gone before the
     repairs). KEEP_ALL and ``wait_for_all_acked`` deliver all 5000 (player_node).
     """
-    env = os.environ.copy()  # ROS_DOMAIN_ID and localhost discovery from conftest
-    env['PYTHONPATH'] = os.pathsep.join([str(PROJECT_ROOT)] + [
-        p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    counter = subprocess.Popen([sys.executable, '-c', COUNTER, str(BURST),
-                                str(COUNTER_TIMEOUT_S)], env=env, cwd=tmp_path,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    bag = burst_bag(tmp_path / 'burst')
+    counter = start_counter(tmp_path, BURST, COUNTER_TIMEOUT_S)
     try:
-        assert counter.stdout.readline().strip() == 'ready', counter.stderr.read()
-        stats = play_bag(burst_bag(tmp_path / 'burst'), PlayOptions(wait_for_subscribers=1),
-                         context=ros_context)
+        stats = play_bag(bag, PlayOptions(wait_for_subscribers=1), context=ros_context)
         output, errors = counter.communicate(timeout=COUNTER_TIMEOUT_S + DEADLINE_S)
     finally:
         counter.kill()
         counter.wait()
     assert stats.subscribers_matched and stats.published == {'/chatter': BURST}
-    assert stats.unacked == 0
-    assert output.split() == [str(BURST), 'True'], errors
+    assert stats.unacked == 0 and stats.dropped == {}
+    assert output.split() == ['first', str(BURST), 'True'], errors
+
+
+def play_to_a_frozen_counter(folder, context, total, wait_for_all_acked):
+    """Play a burst to COUNTER, frozen (SIGSTOP) for 2 s at its first message.
+
+    Returns:
+        The player's stats and what the counter printed after "first".
+    """
+    bag = burst_bag(folder / 'burst', total)
+    counter = start_counter(folder, total, 5.0)
+    result = {}
+
+    def freeze_and_thaw():
+        if counter.stdout.readline().strip() == 'first':
+            os.kill(counter.pid, signal.SIGSTOP)
+            time.sleep(2.0)
+            os.kill(counter.pid, signal.SIGCONT)
+        result['rest'] = counter.stdout.read()
+
+    thread = threading.Thread(target=freeze_and_thaw)
+    thread.start()
+    try:
+        stats = play_bag(bag, PlayOptions(wait_for_subscribers=1,
+                                          wait_for_all_acked=wait_for_all_acked),
+                         context=context)
+        thread.join(timeout=COUNTER_TIMEOUT_S + DEADLINE_S)
+    finally:
+        counter.kill()
+        counter.wait()
+        thread.join()
+    return stats, result['rest'].split()
+
+
+def test_a_subscriber_frozen_mid_burst_still_gets_every_message(tmp_path, ros_context):
+    """Frozen for 2 s, less than ``wait_for_all_acked`` (5 s): the player waits, loses none.
+
+    The KEEP_ALL history fills with what the subscriber does not acknowledge, ``publish``
+    blocks, and goes on once it answers again.
+    """
+    stats, printed = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST, 5.0)
+    assert stats.dropped == {} and stats.unacked == 0
+    assert stats.published == {'/chatter': 4 * BURST}
+    assert printed == [str(4 * BURST), 'True'], stats
+
+
+def test_a_subscriber_that_stops_answering_holds_the_replay_back_a_bounded_time(
+        tmp_path, ros_context):
+    """Frozen for 2 s, longer than ``wait_for_all_acked`` (0.5 s): messages are dropped.
+
+    Each message due while the history is full is tried for 0.5 s and dropped, so playback
+    goes on; what went out arrives in order.
+    """
+    stats, printed = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST, 0.5)
+    dropped = stats.dropped.get('/chatter', 0)
+    assert 1 <= dropped <= 8            # 2 s frozen, 0.5 s per message tried
+    assert stats.published['/chatter'] + dropped == 4 * BURST
+    assert printed[-1] == 'True' and int(printed[0]) <= stats.published['/chatter']
 
 
 def test_a_burst_replay_reaches_a_reliable_subscriber_whole(tmp_path, collector_factory):

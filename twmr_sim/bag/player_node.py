@@ -31,7 +31,7 @@ from rosgraph_msgs.msg import Clock
 
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S
-from twmr_control.ros.node import declare_schema, run_node, StopFlag
+from twmr_control.ros.node import declare_schema, RCLError, run_node, StopFlag
 from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.player import (
     NODE_NAME,
@@ -71,6 +71,8 @@ class PlayStats:
         stopped: Playback ended by the stop signal.
         unacked: Reliable topics whose subscribers had not all acknowledged every message
             ``wait_for_all_acked`` after the end (one of them may miss the tail).
+        dropped: Messages not published per topic: a subscriber acknowledged none of the
+            publisher's full history for ``wait_for_all_acked`` (it stopped answering).
     """
 
     published: dict[str, int] = field(default_factory=dict)
@@ -82,6 +84,7 @@ class PlayStats:
     subscribers_matched: bool = True
     stopped: bool = False
     unacked: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)
 
     @property
     def message_count(self) -> int:
@@ -236,6 +239,30 @@ class PlayerNode(Node):
                 return False
             time.sleep(0.005)
 
+    def _publish(self, publisher: Publisher, data: bytes) -> bool:
+        """Publish ``data``; return whether it went out.
+
+        A KEEP_ALL publisher whose history is full of messages a subscriber has not
+        acknowledged blocks in ``publish`` (Fast DDS: 100 ms, then it fails); that is tried
+        again for up to ``wait_for_all_acked`` before the message is dropped, so a
+        subscriber that stopped answering holds playback back only until the middleware
+        stops matching it (its lease).
+        """
+        deadline = time.monotonic() + self.options.wait_for_all_acked
+        while True:
+            try:
+                publisher.publish(data)
+                return True
+            except RCLError:
+                if publisher.qos_profile.history != HistoryPolicy.KEEP_ALL:
+                    raise
+                if time.monotonic() >= deadline:
+                    self.get_logger().warning(
+                        f'{publisher.topic_name}: dropped a message, a subscriber has not '
+                        f'acknowledged any for {self.options.wait_for_all_acked:g} s',
+                        throttle_duration_sec=5.0)
+                    return False
+
     def play(self, stop: Optional[StopSignal] = None) -> PlayStats:
         """Publish the bag (once, or until ``stop`` with ``loop``); blocks.
 
@@ -284,9 +311,10 @@ class PlayerNode(Node):
                     stats.clock_messages += 1
                 message = item.message
                 if message is not None:
-                    publisher = self._bag_publishers[message.topic]
-                    publisher.publish(message.data)
-                    stats.published[message.topic] += 1
+                    if self._publish(self._bag_publishers[message.topic], message.data):
+                        stats.published[message.topic] += 1
+                    else:
+                        stats.dropped[message.topic] = stats.dropped.get(message.topic, 0) + 1
                 lateness = time.monotonic() - due
                 if lateness > stats.max_lateness_s:
                     stats.max_lateness_s = lateness

@@ -146,6 +146,10 @@ def _play(args: argparse.Namespace) -> int:
           f'{skipped}', file=sys.stdout)
     if reader.warning:
         print(f'twmr play: warning: {reader.warning}', file=sys.stderr)
+    if stats.dropped:
+        counts = ', '.join(f'{count} on {topic}' for topic, count in stats.dropped.items())
+        print(f'twmr play: warning: dropped {counts}: a subscriber acknowledged nothing for '
+              f'{options.wait_for_all_acked:g} s (--wait-for-all-acked)', file=sys.stderr)
     if stats.unacked:
         print(f'twmr play: warning: {stats.unacked} reliable topic(s) not acknowledged by '
               f'every subscriber {options.wait_for_all_acked:g} s after the last message; '
