@@ -588,12 +588,13 @@ def play_to_a_frozen_counter(folder, context, total, wait_for_all_acked):
 
 
 def test_a_subscriber_frozen_mid_burst_still_gets_every_message(tmp_path, ros_context):
-    """Frozen for 2 s, less than ``wait_for_all_acked`` (5 s): the player waits, loses none.
+    """Frozen for 2 s, less than ``wait_for_all_acked`` (30 s): the player waits, loses none.
 
     The KEEP_ALL history fills with what the subscriber does not acknowledge, ``publish``
     blocks, and goes on once it answers again.
     """
-    stats, printed = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST, 5.0)
+    stats, printed = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST,
+                                              PlayOptions().wait_for_all_acked)
     assert stats.dropped == {} and stats.unacked == 0
     assert stats.published == {'/chatter': 4 * BURST}
     assert printed == [str(4 * BURST), 'True'], stats

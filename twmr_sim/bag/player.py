@@ -109,7 +109,7 @@ class PlayOptions:
     wait_for_subscribers: int = 0
     wait_timeout: float = 5.0
     default_depth: int = 100
-    wait_for_all_acked: float = 5.0
+    wait_for_all_acked: float = 30.0
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__

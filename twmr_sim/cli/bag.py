@@ -72,8 +72,9 @@ def register(subparsers: Any) -> None:
                       help='longest wait for subscribers (default 5)')
     play.add_argument('--wait-for-all-acked', type=float, default=None, metavar='S',
                       help='after the last message wait up to S seconds until every '
-                           'subscriber of a reliable topic acknowledged all of it (default '
-                           "PlayOptions': 5; 0: do not wait)")
+                           'subscriber of a reliable topic acknowledged all of it, and drop '
+                           'a message the subscribers held back for S (default 30; 0: do '
+                           'not wait)')
     play.set_defaults(handler=_play)
 
 
