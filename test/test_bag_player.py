@@ -442,6 +442,7 @@ def test_parse_remaps_and_cli_clock_default():
     assert parse_remaps(['/a:=/b', 'c:=d']) == (('/a', '/b'), ('c', 'd'))
     assert parse_remaps({'x': 'y'}) == (('x', 'y'),)
     assert bag_cli._DEFAULT_CLOCK_HZ == DEFAULT_CLOCK_HZ
+    assert bag_cli._DEFAULT_ACK_WAIT_S == PlayOptions().wait_for_all_acked
 
 
 def test_recorded_clock_gives_way_to_generated_clock(tmp_path, collector_factory):
@@ -492,20 +493,23 @@ def burst_bag(folder, count=BURST):
 
 # A subscriber in a process of its own: reliable, KEEP_ALL (a reader of a burst must keep
 # what it has not taken yet); prints "ready" once subscribed and "first" at the first
-# message, then how many messages came and whether each came after the ones before (all
-# of them, or none for the quiet time).
+# message (and with "freeze", stops itself there: SIGSTOP, until a SIGCONT), then how many
+# messages came and whether each came after the ones before (all of them, or none for the
+# quiet time).
 COUNTER = """
-import sys, time
+import os, signal, sys, time
 import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-total, quiet_s = int(sys.argv[1]), float(sys.argv[2])
+total, quiet_s, freeze = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3:] == ['freeze']
 rclpy.init()
 node = rclpy.create_node('burst_counter', enable_rosout=False)
 got = []
 def take(message):
     if not got:
         print('first', flush=True)
+        if freeze:
+            os.kill(os.getpid(), signal.SIGSTOP)
     got.append(int(message.data))
 node.create_subscription(String, '/chatter', take, QoSProfile(
     history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE))
@@ -521,12 +525,13 @@ print(len(got), got == sorted(set(got)), flush=True)
 COUNTER_TIMEOUT_S = 20.0
 
 
-def start_counter(folder, total, quiet_s):
+def start_counter(folder, total, quiet_s, *options):
     """Start COUNTER for ``total`` messages in a child process; return it once subscribed."""
     env = os.environ.copy()  # ROS_DOMAIN_ID and localhost discovery from conftest
     env['PYTHONPATH'] = os.pathsep.join([str(PROJECT_ROOT)] + [
         p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    counter = subprocess.Popen([sys.executable, '-c', COUNTER, str(total), str(quiet_s)],
+    counter = subprocess.Popen([sys.executable, '-c', COUNTER, str(total), str(quiet_s),
+                                *options],
                                env=env, cwd=folder, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     if counter.stdout.readline().strip() != 'ready':
@@ -552,24 +557,35 @@ def test_a_burst_replay_reaches_a_subscriber_in_another_process_whole(tmp_path, 
         counter.kill()
         counter.wait()
     assert stats.subscribers_matched and stats.published == {'/chatter': BURST}
-    assert stats.unacked == 0 and stats.dropped == {}
+    assert stats.unacked_topics == 0 and stats.dropped == {}
     assert output.split() == ['first', str(BURST), 'True'], errors
 
 
-def play_to_a_frozen_counter(folder, context, total, wait_for_all_acked):
-    """Play a burst to COUNTER, frozen (SIGSTOP) for 2 s at its first message.
+def play_to_a_frozen_counter(folder, context, total, wait_for_all_acked, stop_after_s=None):
+    """Play a burst to COUNTER, frozen (it stops itself) for 2 s at its first message.
+
+    Args:
+        folder: where the bag goes.
+        context: the player's rclpy context.
+        total: messages in the burst.
+        wait_for_all_acked: the player's option.
+        stop_after_s: set the player's stop signal this long after the freeze.
 
     Returns:
         The player's stats and what the counter printed after "first".
     """
     bag = burst_bag(folder / 'burst', total)
-    counter = start_counter(folder, total, 5.0)
-    result = {}
+    counter = start_counter(folder, total, 5.0, 'freeze')
+    result = {'frozen': False}
+    stop = threading.Event()
 
     def freeze_and_thaw():
         if counter.stdout.readline().strip() == 'first':
-            os.kill(counter.pid, signal.SIGSTOP)
-            time.sleep(2.0)
+            result['frozen'] = True
+            if stop_after_s is not None:
+                time.sleep(stop_after_s)
+                stop.set()
+            time.sleep(2.0 - (stop_after_s or 0.0))
             os.kill(counter.pid, signal.SIGCONT)
         result['rest'] = counter.stdout.read()
 
@@ -578,12 +594,13 @@ def play_to_a_frozen_counter(folder, context, total, wait_for_all_acked):
     try:
         stats = play_bag(bag, PlayOptions(wait_for_subscribers=1,
                                           wait_for_all_acked=wait_for_all_acked),
-                         context=context)
+                         context=context, stop=stop)
         thread.join(timeout=COUNTER_TIMEOUT_S + DEADLINE_S)
     finally:
         counter.kill()
         counter.wait()
         thread.join()
+    assert result['frozen'], 'the counter never printed "first"'
     return stats, result['rest'].split()
 
 
@@ -595,7 +612,7 @@ def test_a_subscriber_frozen_mid_burst_still_gets_every_message(tmp_path, ros_co
     """
     stats, printed = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST,
                                               PlayOptions().wait_for_all_acked)
-    assert stats.dropped == {} and stats.unacked == 0
+    assert stats.dropped == {} and stats.unacked_topics == 0
     assert stats.published == {'/chatter': 4 * BURST}
     assert printed == [str(4 * BURST), 'True'], stats
 
@@ -604,14 +621,26 @@ def test_a_subscriber_that_stops_answering_holds_the_replay_back_a_bounded_time(
         tmp_path, ros_context):
     """Frozen for 2 s, longer than ``wait_for_all_acked`` (0.5 s): messages are dropped.
 
-    Each message due while the history is full is tried for 0.5 s and dropped, so playback
-    goes on; what went out arrives in order.
+    The first message that finds the history full is tried for 0.5 s and dropped; the
+    topic is then stalled, its messages dropped at once but for a try every second, until
+    one goes out again: playback goes on, and what went out arrives in order.
     """
     stats, printed = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST, 0.5)
     dropped = stats.dropped.get('/chatter', 0)
-    assert 1 <= dropped <= 8            # 2 s frozen, 0.5 s per message tried
+    assert dropped >= 1 and stats.published['/chatter'] >= BURST  # one history went out
     assert stats.published['/chatter'] + dropped == 4 * BURST
     assert printed[-1] == 'True' and int(printed[0]) <= stats.published['/chatter']
+
+
+def test_stop_ends_a_replay_held_back_by_a_frozen_subscriber(tmp_path, ros_context):
+    """Stopped 0.5 s into a 2 s freeze: the held-back message is dropped, the player ends.
+
+    At once, without the wait at the end (30 s).
+    """
+    stats, _ = play_to_a_frozen_counter(tmp_path, ros_context, 4 * BURST,
+                                        PlayOptions().wait_for_all_acked, stop_after_s=0.5)
+    assert stats.stopped and stats.dropped == {'/chatter': 1}
+    assert stats.published['/chatter'] < 4 * BURST - 1 and stats.unacked_topics == 0
 
 
 def test_a_burst_replay_reaches_a_reliable_subscriber_whole(tmp_path, collector_factory):
@@ -623,6 +652,6 @@ def test_a_burst_replay_reaches_a_reliable_subscriber_whole(tmp_path, collector_
                            lambda: len(collector.received['/chatter']) >= BURST)
     received = [deserialize_message(d, String).data for _, d in collector.received['/chatter']]
     assert stats.published == {'/chatter': BURST}
-    assert stats.unacked == 0
+    assert stats.unacked_topics == 0
     assert received == [f'{i}' for i in range(BURST)]
 

@@ -22,7 +22,8 @@ ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'nav_msgs', 'st
                 'std_srvs', 'geometry_msgs', 'sensor_msgs', 'rosgraph_msgs')
 # Where rclpy may be imported: the ROS parts, the bag nodes, and the benchmarks of a ROS graph.
 RCLPY_ALLOWED = ('twmr_control.ros', 'twmr_sim.ros', 'twmr_sim.bag.recorder_node',
-                 'twmr_sim.bag.player_node', 'twmr_sim.analysis.bench_ros')
+                 'twmr_sim.bag.player_node', 'twmr_sim.bag.backpressure',
+                 'twmr_sim.analysis.bench_ros')
 
 
 def module_name(path: Path) -> str:

@@ -155,8 +155,10 @@ def test_trials_on_one_pool_of_two_workers_equal_those_in_this_process(monkeypat
 
     monkeypatch.setattr(engines.WorkerPool, '__init__', counted)
     spec = parse_tune_spec(tune_document(trials=2)).with_options(variants=4)
-    pooled, alone = run_tune(spec, workers=2), run_tune(spec, workers=1)
+    done = []
+    pooled, alone = run_tune(spec, workers=2, progress=done.append), run_tune(spec, workers=1)
     assert started == [2]    # one pool for the base and both trials
+    assert sum(done) == pytest.approx(3.0)   # each trial's progress, all of it
     assert pooled.workers == 2 and alone.workers == 1
     assert [[t.values, t.cost] for t in pooled.trials] == [
         [t.values, t.cost] for t in alone.trials]

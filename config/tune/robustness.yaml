@@ -5,6 +5,8 @@
 # Q = (15, 20), P = (1.5, 1.7), K_v = (1.5, 1.5). Q stays below the 100 Hz loop's stability
 # limit Ts Q < 2 (200 /s). Cost: twmr_sim.tune.cost (default: 95th percentile of the error
 # RMS over t > 10 s [mm] + 1e-4 mm per N m/s of mean torque total variation).
+# Trials run in `exact` precision (no `precision:` here): the sweep spec's `fast` is checked
+# against `exact` for the paper's gains only, not for the gains a tuner proposes.
 description: >-
   KC + ISMC gains for the plant/model mismatch, matched disturbance and start heading of the
   robustness sweep.

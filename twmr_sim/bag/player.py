@@ -96,8 +96,10 @@ class PlayOptions:
         default_depth: Publisher history depth where the bag records none (depth 0).
         wait_for_all_acked: After the last message, wait up to this long [s] until every
             subscriber of a reliable topic has acknowledged all its messages, so that none
-            misses the tail (rosbag2's ``--wait-for-all-acked``); 0: do not wait. Reliable
-            volatile topics are published KEEP_ALL, so nothing before is overwritten.
+            misses the tail (rosbag2's ``--wait-for-all-acked``); and hold a message up to
+            this long while a subscriber keeps the topic's history full before dropping it
+            (``PlaybackQos.keep_all``). 0: no wait at the end, and a message that finds the
+            history full (after Fast DDS's 100 ms) is dropped.
     """
 
     rate: float = 1.0
@@ -149,6 +151,18 @@ class PlaybackQos(NamedTuple):
     transient_local: bool
     depth: int
     mixed: bool
+
+    @property
+    def keep_all(self) -> bool:
+        """Whether to publish KEEP_ALL: reliable volatile topics.
+
+        Each message is then kept until every subscriber has acknowledged it, so a burst due
+        faster than the acknowledgements come back waits in the publisher instead of being
+        overwritten (across processes, depth 100 lost ~45 % of a 5000-message burst).
+        Transient local topics keep their last ``depth`` for late joiners; best effort ones
+        have nothing to wait for.
+        """
+        return self.reliable and not self.transient_local
 
 
 def playback_qos(offered: Sequence[Qos], default_depth: int = 100) -> PlaybackQos:
@@ -287,6 +301,7 @@ SCHEMA = Schema(NODE_NAME, [
           read_only=True),
     Param('wait_for_all_acked', 'double', _PLAY_DEFAULTS.wait_for_all_acked,
           'After the last message, wait up to this long [s] until every subscriber of a '
-          'reliable topic acknowledged all of it; 0: do not wait', low=0.0,
+          'reliable topic acknowledged all of it; drop a message held back this long; '
+          '0: do not wait', low=0.0,
           high=MAX_WAIT_TIMEOUT, read_only=True),
 ])

@@ -17,11 +17,10 @@ import gc
 from pathlib import Path
 import sys
 import time
-from typing import Any, Optional, Protocol, Sequence
+from typing import Any, Optional, Sequence
 
 import rclpy
 from rclpy.context import Context
-from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -31,7 +30,13 @@ from rosgraph_msgs.msg import Clock
 
 from twmr_control.core.errors import ParameterError
 from twmr_control.core.time import NS_PER_S
-from twmr_control.ros.node import declare_schema, RCLError, run_node, StopFlag
+from twmr_control.ros.node import declare_schema, run_node, StopFlag
+from twmr_sim.bag.backpressure import (
+    HeldPublisher,
+    STOP_SLICE_S,
+    StopSignal,
+    wait_for_acknowledgements,
+)
 from twmr_sim.bag.message_types import message_type, MissingMessageTypeError
 from twmr_sim.bag.player import (
     NODE_NAME,
@@ -48,12 +53,7 @@ __all__ = ['PlayerNode', 'PlayStats', 'main', 'play', 'play_bag']
 
 
 CLOCK_TOPIC = '/clock'
-_SLEEP_SLICE = 0.05  # [s] longest sleep between two looks at the stop flag
-
-class StopSignal(Protocol):
-    """Anything with ``is_set()``, such as ``threading.Event``."""
-
-    def is_set(self) -> bool: ...
+_SLEEP_SLICE = STOP_SLICE_S  # [s] longest sleep between two looks at the stop flag
 
 
 @dataclass
@@ -69,10 +69,11 @@ class PlayStats:
         max_lateness_s: Largest delay of a publication after its due time [s].
         subscribers_matched: Whether the wait for subscribers ended with all of them matched.
         stopped: Playback ended by the stop signal.
-        unacked: Reliable topics whose subscribers had not all acknowledged every message
-            ``wait_for_all_acked`` after the end (one of them may miss the tail).
-        dropped: Messages not published per topic: a subscriber acknowledged none of the
-            publisher's full history for ``wait_for_all_acked`` (it stopped answering).
+        unacked_topics: Reliable topics whose subscribers had not all acknowledged every
+            message ``wait_for_all_acked`` after the end (one of them may miss the tail).
+        dropped: Messages not published, per topic: the publisher's history stayed full
+            (a subscriber acknowledged nothing) for ``wait_for_all_acked``, and until it
+            took a message again.
     """
 
     published: dict[str, int] = field(default_factory=dict)
@@ -83,7 +84,7 @@ class PlayStats:
     max_lateness_s: float = 0.0
     subscribers_matched: bool = True
     stopped: bool = False
-    unacked: int = 0
+    unacked_topics: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
 
     @property
@@ -92,17 +93,9 @@ class PlayStats:
         return sum(self.published.values())
 
 
-def _qos_profile(reliable: bool, transient_local: bool, depth: int) -> QoSProfile:
-    """Return a played topic's publisher profile.
-
-    Reliable volatile topics keep every message until each subscriber has acknowledged it
-    (KEEP_ALL): a burst due faster than the acknowledgements come back then waits in the
-    publisher (``publish`` blocks while its history is full) instead of being overwritten,
-    which across processes lost ~45 % of a 5000-message burst at depth 100. Transient local
-    topics keep their last ``depth`` for late joiners; best effort ones have nothing to wait
-    for.
-    """
-    keep_all = reliable and not transient_local
+def _qos_profile(reliable: bool, transient_local: bool, depth: int,
+                 keep_all: bool = False) -> QoSProfile:
+    """Return a publisher profile: KEEP_ALL, or KEEP_LAST ``depth``."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST, depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
@@ -137,6 +130,7 @@ class PlayerNode(Node):
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
         self._bag_publishers: dict[str, Publisher] = {}
+        self._held: dict[str, HeldPublisher] = {}
         self._acked: set[str] = set()  # reliable topics whose acknowledgements are awaited
         self._clock_publisher: Optional[Publisher] = None
         try:
@@ -204,7 +198,11 @@ class PlayerNode(Node):
             try:
                 self._bag_publishers[name] = self.create_publisher(
                     msg_class, target,
-                    _qos_profile(choice.reliable, choice.transient_local, choice.depth))
+                    _qos_profile(choice.reliable, choice.transient_local, choice.depth,
+                                 choice.keep_all))
+                self._held[name] = HeldPublisher(self._bag_publishers[name],
+                                                 self.options.wait_for_all_acked,
+                                                 self.get_logger().warning)
             except NameValidationException as exc:
                 reason = str(exc).splitlines()[0].partition(': ')[2].rstrip(':')
                 what = 'remap' if name in remaps else f'bag topic {name}'
@@ -239,30 +237,6 @@ class PlayerNode(Node):
                 return False
             time.sleep(0.005)
 
-    def _publish(self, publisher: Publisher, data: bytes) -> bool:
-        """Publish ``data``; return whether it went out.
-
-        A KEEP_ALL publisher whose history is full of messages a subscriber has not
-        acknowledged blocks in ``publish`` (Fast DDS: 100 ms, then it fails); that is tried
-        again for up to ``wait_for_all_acked`` before the message is dropped, so a
-        subscriber that stopped answering holds playback back only until the middleware
-        stops matching it (its lease).
-        """
-        deadline = time.monotonic() + self.options.wait_for_all_acked
-        while True:
-            try:
-                publisher.publish(data)
-                return True
-            except RCLError:
-                if publisher.qos_profile.history != HistoryPolicy.KEEP_ALL:
-                    raise
-                if time.monotonic() >= deadline:
-                    self.get_logger().warning(
-                        f'{publisher.topic_name}: dropped a message, a subscriber has not '
-                        f'acknowledged any for {self.options.wait_for_all_acked:g} s',
-                        throttle_duration_sec=5.0)
-                    return False
-
     def play(self, stop: Optional[StopSignal] = None) -> PlayStats:
         """Publish the bag (once, or until ``stop`` with ``loop``); blocks.
 
@@ -285,11 +259,10 @@ class PlayerNode(Node):
         timeline, start_ns = start
         clock = self._clock_publisher
         clock_msg = Clock()
-        ack_timeout = Duration(nanoseconds=round(self.options.wait_for_all_acked * NS_PER_S))
         begin = time.monotonic()
         while True:
             stats.loops += 1
-            published_before = stats.message_count
+            handled_before = stats.message_count + sum(stats.dropped.values())
             started = time.monotonic()
             for item in schedule(self.reader.messages(names, start_ns), timeline,
                                  self.options.clock_hz):
@@ -311,7 +284,7 @@ class PlayerNode(Node):
                     stats.clock_messages += 1
                 message = item.message
                 if message is not None:
-                    if self._publish(self._bag_publishers[message.topic], message.data):
+                    if self._held[message.topic].publish(message.data, stop):
                         stats.published[message.topic] += 1
                     else:
                         stats.dropped[message.topic] = stats.dropped.get(message.topic, 0) + 1
@@ -319,17 +292,16 @@ class PlayerNode(Node):
                 if lateness > stats.max_lateness_s:
                     stats.max_lateness_s = lateness
             if stats.stopped or not self.options.loop \
-                    or stats.message_count == published_before:
+                    or stats.message_count + sum(stats.dropped.values()) == handled_before:
                 break
             if stop is not None and stop.is_set():
                 stats.stopped = True
                 break
         stats.wall_time_s = time.monotonic() - begin
-        for name in self._acked:  # the tail, before the publishers go (as rosbag2)
-            publisher = self._bag_publishers[name]
-            if publisher.get_subscription_count() and not publisher.wait_for_all_acked(
-                    ack_timeout):
-                stats.unacked += 1
+        if not stats.stopped:  # the tail, before the publishers go (as rosbag2)
+            stats.unacked_topics = wait_for_acknowledgements(
+                [self._bag_publishers[name] for name in self._acked],
+                self.options.wait_for_all_acked, stop)
         return stats
 
 

@@ -14,9 +14,10 @@ import signal
 import sys
 from typing import Any
 
-# Same value as twmr_sim.bag.player.DEFAULT_CLOCK_HZ, kept here so that building the
-# parser imports nothing heavy.
+# Same values as twmr_sim.bag.player.DEFAULT_CLOCK_HZ and PlayOptions.wait_for_all_acked,
+# kept here so that building the parser imports nothing heavy.
 _DEFAULT_CLOCK_HZ = 40.0
+_DEFAULT_ACK_WAIT_S = 30.0
 
 
 def register(subparsers: Any) -> None:
@@ -70,11 +71,12 @@ def register(subparsers: Any) -> None:
                       help='before playing, wait for N subscribers on every topic')
     play.add_argument('--wait-timeout', type=float, default=5.0, metavar='S',
                       help='longest wait for subscribers (default 5)')
-    play.add_argument('--wait-for-all-acked', type=float, default=None, metavar='S',
+    play.add_argument('--wait-for-all-acked', type=float, default=_DEFAULT_ACK_WAIT_S,
+                      metavar='S',
                       help='after the last message wait up to S seconds until every '
                            'subscriber of a reliable topic acknowledged all of it, and drop '
-                           'a message the subscribers held back for S (default 30; 0: do '
-                           'not wait)')
+                           'a message the subscribers held back for S (default %(default)g; '
+                           '0: do not wait)')
     play.set_defaults(handler=_play)
 
 
@@ -117,13 +119,12 @@ def _play(args: argparse.Namespace) -> int:
     from twmr_sim.bag.reader import BagReader
     from twmr_sim.errors import BagError
 
-    given = {} if args.wait_for_all_acked is None else {
-        'wait_for_all_acked': args.wait_for_all_acked}
     options = PlayOptions(rate=args.rate, loop=args.loop, start_offset=args.start_offset,
                           topics=tuple(args.topics or ()), remap=tuple(args.remap or ()),
                           clock_hz=args.clock or 0.0,
                           wait_for_subscribers=args.wait_for_subscribers,
-                          wait_timeout=args.wait_timeout, **given)
+                          wait_timeout=args.wait_timeout,
+                          wait_for_all_acked=args.wait_for_all_acked)
     reader = BagReader(args.bag)
     if options.topics:
         reader.require_topics(options.topics)
@@ -149,10 +150,11 @@ def _play(args: argparse.Namespace) -> int:
         print(f'twmr play: warning: {reader.warning}', file=sys.stderr)
     if stats.dropped:
         counts = ', '.join(f'{count} on {topic}' for topic, count in stats.dropped.items())
-        print(f'twmr play: warning: dropped {counts}: a subscriber acknowledged nothing for '
-              f'{options.wait_for_all_acked:g} s (--wait-for-all-acked)', file=sys.stderr)
-    if stats.unacked:
-        print(f'twmr play: warning: {stats.unacked} reliable topic(s) not acknowledged by '
+        print(f'twmr play: warning: dropped {counts}: the history stayed full (a subscriber '
+              f'acknowledged nothing) for {options.wait_for_all_acked:g} s '
+              '(--wait-for-all-acked)', file=sys.stderr)
+    if stats.unacked_topics:
+        print(f'twmr play: warning: {stats.unacked_topics} reliable topic(s) not acknowledged by '
               f'every subscriber {options.wait_for_all_acked:g} s after the last message; '
               'a subscriber may miss their last messages (--wait-for-all-acked)',
               file=sys.stderr)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 from dataclasses import dataclass
 import math
 import multiprocessing
@@ -11,7 +12,7 @@ import os
 import queue
 import resource
 import time
-from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple
+from typing import Any, ContextManager, Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.core.parameters import Flat
@@ -87,8 +88,12 @@ def _init_pool_worker(progress_queue: Any) -> None:
     _progress_queue = progress_queue
 
 
-def _run_pool_task(task: ChunkTask) -> List[Tuple[int, VariantOutcome]]:
-    """Run ``run_chunk`` in a pool worker, reporting progress through the shared queue."""
+def _run_pool_task(task: ChunkTask, run: int) -> List[Tuple[int, VariantOutcome]]:
+    """Run ``run_chunk`` in a pool worker, reporting progress through the shared queue.
+
+    Progress goes as ``(run, amount)``, then ``(run, None)`` once the task is over (also
+    when it raised), so that ``WorkerPool.run`` takes all of its sweep's and none of another.
+    """
     pending = [0.0]
     last = [time.monotonic()]
 
@@ -96,13 +101,16 @@ def _run_pool_task(task: ChunkTask) -> List[Tuple[int, VariantOutcome]]:
         pending[0] += amount
         now = time.monotonic()
         if now - last[0] > 0.25 and _progress_queue is not None:
-            _progress_queue.put(pending[0])
+            _progress_queue.put((run, pending[0]))
             pending[0], last[0] = 0.0, now
 
-    results = run_chunk(task, report)
-    if pending[0] and _progress_queue is not None:
-        _progress_queue.put(pending[0])
-    return results
+    try:
+        return run_chunk(task, report)
+    finally:
+        if _progress_queue is not None:
+            if pending[0]:
+                _progress_queue.put((run, pending[0]))
+            _progress_queue.put((run, None))
 
 
 @dataclass
@@ -198,14 +206,15 @@ def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = N
         chunk_size = _balanced_chunk(len(values), chunk, count)
         tasks = make_tasks(spec, values, chunk_size)
         count = min(count, len(tasks))
-        if count == 1:
-            pairs = [pair for task in tasks for pair in run_chunk(task, progress)]
-        elif pool is not None:
-            pairs = pool.run(tasks, progress)
-        else:
-            with WorkerPool(count) as own:
-                pairs = own.run(tasks, progress)
+        with (contextlib.nullcontext(pool) if pool is not None
+              else local_pool(count)) as workers_pool:
+            if workers_pool is None:
+                pairs = [pair for task in tasks for pair in run_chunk(task, progress)]
+            else:
+                pairs = workers_pool.run(tasks, progress)
     else:
+        if pool is not None:
+            raise ParameterError('pool: expected --engine local, got --engine dask')
         pairs, count, chunk_size = _run_dask(spec, values, workers, scheduler, chunk, progress)
     wall = time.perf_counter() - started
     outcomes: List[Optional[VariantOutcome]] = [None] * len(values)
@@ -221,7 +230,9 @@ class WorkerPool:
     """Spawned worker processes that run the chunks of one sweep after another.
 
     Kept over several sweeps (a tuner's trials), its workers keep their imports and loaded
-    kernels (~1 s of start per sweep otherwise). A context manager; ``run_sweep(pool=)``.
+    kernels (~0.7 s of start per sweep otherwise). A context manager; ``run_sweep(pool=)``.
+    A pool whose worker died stays broken: every later ``run`` raises
+    ``concurrent.futures.process.BrokenProcessPool``.
 
     Args:
         workers: processes, >= 1.
@@ -231,6 +242,7 @@ class WorkerPool:
         self.workers = integer('--workers', workers, minimum=1)
         context = multiprocessing.get_context('spawn')
         self._progress = context.Queue()
+        self._runs = 0
         self._executor = concurrent.futures.ProcessPoolExecutor(
             max_workers=self.workers, mp_context=context, initializer=_init_pool_worker,
             initargs=(self._progress,))
@@ -247,23 +259,31 @@ class WorkerPool:
 
     def run(self, tasks: Sequence[ChunkTask], progress: Optional[ProgressCallback]
             ) -> List[Tuple[int, VariantOutcome]]:
-        """Run the tasks on the workers.
+        """Run the tasks on the workers; ``progress`` gets all of their progress.
 
         Returns:
             (variant number, outcome) pairs, in task order.
         """
-        pairs: List[Tuple[int, VariantOutcome]] = []
+        self._runs += 1
+        run, ended = self._runs, [0]
 
-        def drain() -> None:
+        def drain(block: bool = False) -> None:
             while True:
                 try:
-                    amount = self._progress.get_nowait()
+                    sender, amount = self._progress.get(timeout=1.0) if block \
+                        else self._progress.get_nowait()
                 except queue.Empty:
                     return
-                if progress is not None:
+                if sender != run:  # a task of an earlier run that raised
+                    continue
+                if amount is None:
+                    ended[0] += 1
+                    if block:
+                        return
+                elif progress is not None:
                     progress(amount)
 
-        futures = [self._executor.submit(_run_pool_task, task) for task in tasks]
+        futures = [self._executor.submit(_run_pool_task, task, run) for task in tasks]
         try:
             pending = set(futures)
             while pending:
@@ -275,9 +295,9 @@ class WorkerPool:
             for future in futures:
                 future.cancel()
             raise
-        for future in futures:
-            pairs.extend(future.result())
-        drain()
+        pairs = [pair for future in futures for pair in future.result()]
+        while ended[0] < len(tasks):  # every task's last progress, queued before its end
+            drain(block=True)
         return pairs
 
 
@@ -289,6 +309,15 @@ def local_workers(workers: Optional[int]) -> int:
     """
     return (os.cpu_count() or 1) if workers is None else integer('--workers', workers,
                                                                  minimum=1)
+
+
+def local_pool(workers: Optional[int]) -> ContextManager[Optional[WorkerPool]]:
+    """Return a ``WorkerPool`` of ``local_workers(workers)`` processes, or None for one.
+
+    With one process the local engine runs the chunks in this one (numba's threads).
+    """
+    count = local_workers(workers)
+    return WorkerPool(count) if count > 1 else contextlib.nullcontext()
 
 
 def _run_dask(spec: SweepSpec, values: Sequence[Values], workers: Optional[int],

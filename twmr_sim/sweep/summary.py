@@ -139,12 +139,14 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
     lines += ['', '"none": not settled by the end (settling times; counted as +∞ in the '
               'quantiles).', '']
     if summary['failures']:
-        exactly = ('' if summary['precision'] == 'exact' else
-                   '; this sweep ran in `fast` precision, the single run takes the plant\'s '
-                   'own steps, as `--precision exact` does')
-        lines += ['## Failures', '',
-                  'Each reproduces alone with `twmr run --offline` and these `--set`s '
-                  f'(plus the spec\'s `set`){exactly}.', '']
+        if summary['precision'] == 'exact':
+            how = ('Each reproduces alone with `twmr run --offline` and these `--set`s '
+                   '(plus the spec\'s `set`).')
+        else:
+            how = ('Found in `fast` precision: a failure may not reproduce alone. Single runs '
+                   '(`twmr run --offline` and these `--set`s, plus the spec\'s `set`) match '
+                   '`--precision exact`.')
+        lines += ['## Failures', '', how, '']
         for failure in summary['failures']:
             at = ('' if failure['failed_at_s'] is None
                   else f" at t = {failure['failed_at_s']:g} s")

@@ -21,7 +21,7 @@ import warnings
 from twmr_control.core.errors import ParameterError, TwmrError
 from twmr_control.core.validation import choice, integer
 from twmr_sim.offline.scenario import Scenario
-from twmr_sim.sweep.engines import ENGINES, local_workers, run_sweep, SweepResult, WorkerPool
+from twmr_sim.sweep.engines import ENGINES, local_pool, run_sweep, SweepResult
 from twmr_sim.tune.cost import cost_of, CostParts
 from twmr_sim.tune.spec import TuneSpec
 
@@ -218,8 +218,7 @@ def run_tune(spec: TuneSpec, engine: str = 'local', workers: Optional[int] = Non
         address = stack.enter_context(_dask_scheduler(scheduler, workers)) \
             if engine == 'dask' else None
         # local: one pool for every trial (its workers keep their kernels loaded)
-        pool = stack.enter_context(WorkerPool(local_workers(workers))) \
-            if engine == 'local' and local_workers(workers) > 1 else None
+        pool = stack.enter_context(local_pool(workers)) if engine == 'local' else None
         stack.enter_context(_quiet(optuna))
         trials: List[TrialRecord] = []
 
