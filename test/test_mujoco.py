@@ -186,6 +186,17 @@ def test_a_sweep_runs_mujoco_variants_one_by_one_as_single_runs():
     assert outcome.ok and outcome.metrics['error_max_mm'] == single['error_max_mm']
 
 
+def test_a_mujoco_variant_that_goes_unstable_fails_alone_in_a_sweep():
+    nominal = mujoco_scenario(duration_s=1.0)
+    slipping = mujoco_scenario('plant_node.mujoco.friction=1.0', duration_s=1.0)  # unstable
+    first, failed, last = run_batch([nominal, slipping, nominal])
+    assert first == last and first.ok
+    assert not failed.ok and failed.metrics is None
+    assert failed.failure.startswith('unstable plant (MuJoCo): the engine found the state')
+    assert 'torque_limit_nm' not in failed.failure   # the single run's advice, left out
+    assert 0.0 < failed.failed_at_s < 1.0
+
+
 # --- wheel odometry --------------------------------------------------------------------------
 
 def test_wheel_odometry_dead_reckons_lines_and_arcs_exactly():

@@ -31,6 +31,7 @@ from twmr_sim.batch.lanes import WATCHED
 from twmr_sim.batch.online_metrics import OnlineMetrics
 from twmr_sim.batch.plant import plant_hold
 from twmr_sim.batch.stacking import stack_controllers, stack_disturbances, stack_plant_coefficients
+from twmr_sim.errors import SimulationError
 from twmr_sim.offline.metrics import final_rest_start
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
@@ -205,15 +206,18 @@ def run_single(scenario: Scenario) -> VariantOutcome:
         scenario: the variant (used for those with odometry faults or the MuJoCo plant).
 
     Returns:
-        Failed at the first non-finite state or torque, or when the scalar math raises on
-        one (``math.cos(inf)``); else its metrics, ``wall_s`` and ``real_time_factor`` None
-        as in a batch.
+        Failed at the first non-finite state or torque, when the scalar math raises on
+        one (``math.cos(inf)``), or when the plant refuses to go on (``SimulationError``:
+        the MuJoCo engine's instability, a diverged RK4 state); else its metrics,
+        ``wall_s`` and ``real_time_factor`` None as in a batch.
     """
     with np.errstate(all='ignore'):
         try:
             result = run_offline(scenario)
         except (ArithmeticError, ValueError) as exc:
             return VariantOutcome(None, f'non-finite state ({type(exc).__name__}: {exc})')
+        except SimulationError as exc:  # the plant's own check (its advice left out)
+            return VariantOutcome(None, f'unstable {str(exc).split(";")[0]}', exc.at_s)
     watched = result.timeseries[:, [TIMESERIES_COLUMNS.index(name) for name in WATCHED]]
     finite = np.isfinite(watched)
     if not finite.all():

@@ -230,4 +230,4 @@ class MujocoPlant(Plant):
             f'acceleration, speed, position or torque) between t = {self.t:.3f} s and '
             f'{self.t + duration_s:.3f} s under wheel torques [{tau_r:.6g}, {tau_l:.6g}] N·m; '
             f'torques this large are beyond the simulation: bound them with '
-            f'plant_node.torque_limit_nm')
+            f'plant_node.torque_limit_nm', self.t)

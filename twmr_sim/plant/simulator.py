@@ -158,7 +158,8 @@ class Plant:
             f'plant: the state left the finite numbers between t = {self.t:.3f} s and '
             f'{self.t + duration_s:.3f} s under wheel torques [{tau_r:.6g}, {tau_l:.6g}] N·m '
             f'(from the state [{", ".join(f"{value:.6g}" for value in self.state)}]); torques '
-            f'this large are beyond the simulation: bound them with plant_node.torque_limit_nm')
+            f'this large are beyond the simulation: bound them with plant_node.torque_limit_nm',
+            self.t)
 
     @property
     def brake_gain(self) -> float:
