@@ -9,7 +9,12 @@ from pathlib import Path
 import pytest
 
 from twmr_control.core.errors import ParameterError
-from twmr_sim.analysis.compare import comparison_markdown, MARKDOWN_COLUMNS, parse_list
+from twmr_sim.analysis.compare import (
+    comparison_markdown,
+    MARKDOWN_COLUMNS,
+    parse_list,
+    write_comparison,
+)
 from twmr_sim.cli import main as cli
 from twmr_sim.offline.runner import run_offline
 from twmr_sim.offline.scenario import Scenario
@@ -63,11 +68,13 @@ def test_comparison_markdown_is_a_table_of_the_cells(compared):
     assert '--scenarios nominal,disturbance_constant' in text
 
 
-def test_markdown_of_a_short_run_has_no_steady_state_numbers():
+def test_a_short_run_has_no_steady_state_numbers_and_still_a_figure(tmp_path):
     cell = {'scenario': 'nominal', 'law': 'ismc',
             **run_offline(Scenario.load(duration_s=5.0)).metrics()}
     row = comparison_markdown([cell]).splitlines()[-1]
     assert row.startswith('| nominal | ismc | model | 3.94 | — | — | — |')
+    write_comparison(tmp_path / 'out', [cell])   # no bar to put on a log scale
+    assert (tmp_path / 'out' / 'comparison.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
 def test_compare_puts_the_plants_side_by_side(tmp_path):

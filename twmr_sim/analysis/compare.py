@@ -14,6 +14,7 @@ variation per scenario, law and plant).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -252,6 +253,7 @@ def plot_comparison(cells: Sequence[Cell], path: Path) -> None:
     top, bottom = figure.subplots(2, 1, sharex=True)
     centres = np.arange(len(scenarios))
     width = 0.8 / max(1, len(laws))
+    plotted: Dict[Any, List[float]] = {top: [], bottom: []}
     for i, law in enumerate(laws):
         offsets = centres + (i - (len(laws) - 1) / 2.0) * width
         rms = [float('nan') if (s, law) not in lookup or lookup[s, law]['error_rms_mm'] is None
@@ -260,14 +262,20 @@ def plot_comparison(cells: Sequence[Cell], path: Path) -> None:
               else float('nan') for s in scenarios]
         top.bar(offsets, rms, width, label=law)
         bottom.bar(offsets, tv, width, label=law)
+        plotted[top] += rms
+        plotted[bottom] += tv
     duration = cells[0]['duration_s'] if cells else 0.0
-    top.set_yscale('log')
+    for axis, values in plotted.items():  # log scales need a positive bar
+        if any(value > 0.0 for value in values if math.isfinite(value)):
+            axis.set_yscale('log')
+        else:
+            axis.text(0.5, 0.5, 'no samples after t = 10 s' if duration <= 10.0
+                      else 'nothing above 0', transform=axis.transAxes, ha='center')
     top.set_ylabel('error RMS [mm]')
     top.set_title(f'Position error RMS over t > 10 s ({duration:g} s offline runs)',
                   fontsize='medium')
     top.legend(title='law (plant)' if several else 'law', fontsize='small')
     top.grid(axis='y', which='both', alpha=0.3)
-    bottom.set_yscale('log')
     bottom.set_ylabel('torque TV [N·m/s]')
     bottom.set_title('Torque total variation per second over t > 10 s, mean of the two '
                      'wheels', fontsize='medium')
