@@ -526,8 +526,15 @@ COUNTER_TIMEOUT_S = 20.0
 
 
 def start_counter(folder, total, quiet_s, *options):
-    """Start COUNTER for ``total`` messages in a child process; return it once subscribed."""
+    """Start COUNTER for ``total`` messages in a child process; return it once subscribed.
+
+    With "freeze" the child talks UDP only (no Fast DDS shared memory): a process stopped
+    mid-burst then holds no segment this process writes into.
+    """
     env = os.environ.copy()  # ROS_DOMAIN_ID and localhost discovery from conftest
+    if 'freeze' in options:
+        env['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+
     env['PYTHONPATH'] = os.pathsep.join([str(PROJECT_ROOT)] + [
         p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
     counter = subprocess.Popen([sys.executable, '-c', COUNTER, str(total), str(quiet_s),
