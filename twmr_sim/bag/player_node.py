@@ -129,8 +129,7 @@ class PlayerNode(Node):
                  options: Optional[PlayOptions] = None, *, node_name: str = NODE_NAME,
                  **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
-        self._bag_publishers: dict[str, Publisher] = {}
-        self._held: dict[str, HeldPublisher] = {}
+        self._held: dict[str, HeldPublisher] = {}  # each played topic's publisher
         self._acked: set[str] = set()  # reliable topics whose acknowledgements are awaited
         self._clock_publisher: Optional[Publisher] = None
         try:
@@ -196,12 +195,11 @@ class PlayerNode(Node):
             if choice.reliable and self.options.wait_for_all_acked > 0.0:
                 self._acked.add(name)
             try:
-                self._bag_publishers[name] = self.create_publisher(
+                publisher = self.create_publisher(
                     msg_class, target,
                     _qos_profile(choice.reliable, choice.transient_local, choice.depth,
                                  choice.keep_all))
-                self._held[name] = HeldPublisher(self._bag_publishers[name],
-                                                 self.options.wait_for_all_acked,
+                self._held[name] = HeldPublisher(publisher, self.options.wait_for_all_acked,
                                                  self.get_logger().warning)
             except NameValidationException as exc:
                 reason = str(exc).splitlines()[0].partition(': ')[2].rstrip(':')
@@ -221,7 +219,7 @@ class PlayerNode(Node):
         wanted = self.options.wait_for_subscribers
         if wanted <= 0:
             return True
-        publishers = list(self._bag_publishers.values())
+        publishers = [held.publisher for held in self._held.values()]
         if self._clock_publisher is not None:
             publishers.append(self._clock_publisher)
         deadline = time.monotonic() + self.options.wait_timeout
@@ -248,11 +246,11 @@ class PlayerNode(Node):
         Returns:
             What was published, and how late the latest publication was.
         """
-        stats = PlayStats(published=dict.fromkeys(self._bag_publishers, 0),
+        stats = PlayStats(published=dict.fromkeys(self._held, 0),
                           skipped=dict(self.skipped))
-        if not self._bag_publishers:
+        if not self._held:
             return stats
-        names = list(self._bag_publishers)
+        names = list(self._held)
         start = playback_start(self.reader, names, self.options)
         if start is None:
             return stats
@@ -300,7 +298,7 @@ class PlayerNode(Node):
         stats.wall_time_s = time.monotonic() - begin
         if not stats.stopped:  # the tail, before the publishers go (as rosbag2)
             stats.unacked_topics = wait_for_acknowledgements(
-                [self._bag_publishers[name] for name in self._acked],
+                [self._held[name].publisher for name in self._acked],
                 self.options.wait_for_all_acked, stop)
         return stats
 
