@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, List, Optional, Sequence, Tuple
+from typing import Any, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -73,6 +73,14 @@ def choice(name: str, value: Any, allowed: Sequence[str]) -> str:
     if not isinstance(value, str) or value not in allowed:
         raise ParameterError(f'{name}: expected one of {", ".join(allowed)}, got {value!r}')
     return value
+
+
+def known_keys(name: str, keys: Iterable[Any], allowed: Sequence[str]) -> None:
+    """Refuse any of ``keys`` (a mapping's) that is not among the ``allowed`` names."""
+    unknown = sorted(str(key) for key in keys if key not in allowed)
+    if unknown:
+        raise ParameterError(f'{name}: expected keys among {", ".join(allowed)}, got '
+                             f'unknown key(s) {", ".join(unknown)}')
 
 
 def integer(name: str, value: Any, *, minimum: Optional[float] = None,

@@ -7,11 +7,10 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from twmr_control.core.errors import ParameterError
 from twmr_sim.batch.engine import DEFAULT_CHUNK, PRECISIONS
 from twmr_sim.cli.progress import on_terminal, progress
 from twmr_sim.offline.outputs import default_run_dir
-from twmr_sim.sweep.engines import ENGINES, run_sweep
+from twmr_sim.sweep.engines import check_engine, ENGINES, run_sweep
 from twmr_sim.sweep.outputs import write_sweep
 from twmr_sim.sweep.spec import load_spec
 from twmr_sim.sweep.summary import cell_text
@@ -31,9 +30,7 @@ def handle_sweep(args: argparse.Namespace) -> int:
     """
     spec = load_spec(args.spec).with_options(args.variants, args.seed, args.duration,
                                              args.precision)
-    if args.scheduler and args.engine != 'dask':
-        raise ParameterError('--scheduler: expected --engine dask, '
-                             f'got --engine {args.engine}')
+    check_engine(args.engine, args.scheduler)
     out = args.out or default_run_dir('sweep')
     with progress(spec.variants, 'variants', 'twmr sweep',
                   enabled=not args.quiet and on_terminal()) as bar:
@@ -63,28 +60,38 @@ def register(subparsers: Any) -> None:
                         help="number of variants (default: the spec's)")
     parser.add_argument('--seed', type=int, default=None, metavar='S',
                         help="seed of every draw (default: the spec's)")
-    parser.add_argument('--duration', type=float, default=None, metavar='S',
-                        help="simulated time per variant [s] (default: the spec's, else the "
-                             "path's duration)")
-    parser.add_argument('--out', type=Path, default=None, metavar='DIR',
-                        help='output folder (default: runs/<time>-sweep)')
-    parser.add_argument('--chunk', type=int, default=None, metavar='K',
-                        help=f'at most K variants per task and batch (default {DEFAULT_CHUNK}; '
-                             'memory ~40 kB per variant of a batch)')
-    parser.add_argument('--engine', choices=ENGINES, default='local',
-                        help='local: this machine (default); dask: a Dask distributed '
-                             'cluster (pip install .[cluster])')
-    parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                        help='dask: address of a running scheduler, e.g. tcp://10.0.0.5:8786 '
-                             '(default: a LocalCluster on this machine)')
-    parser.add_argument('--workers', type=int, default=None, metavar='W',
-                        help='local: worker processes (default: the CPU count; 1 = this '
-                             'process); dask LocalCluster: workers (default 2)')
+    add_run_options(parser, 'sweep')
     parser.add_argument('--precision', choices=PRECISIONS, default=None,
                         help="exact: each variant equals its single run to the last bit; "
                              "fast: each control period in as few RK4 steps as keep them "
                              "<= 10 ms (one instead of ten at the paper's rates), 3.5x less "
                              "CPU, off by more than 1 %% near stability limits (README) "
                              "(default: the spec's, else exact)")
-    parser.add_argument('--quiet', action='store_true', help='no progress bar')
     parser.set_defaults(handler=handle_sweep)
+
+
+def add_run_options(parser: Any, command: str) -> None:
+    """Add the options of a command that runs sweeps (``sweep``, ``tune``) to ``parser``.
+
+    --duration, --out, --chunk, --engine, --scheduler, --workers and --quiet, as
+    ``run_sweep`` takes them.
+    """
+    parser.add_argument('--duration', type=float, default=None, metavar='S',
+                        help="simulated time per variant [s] (default: the spec's, else the "
+                             "path's duration)")
+    parser.add_argument('--out', type=Path, default=None, metavar='DIR',
+                        help=f'output folder (default: runs/<time>-{command})')
+    parser.add_argument('--chunk', type=int, default=None, metavar='K',
+                        help=f'at most K variants per task and batch (default {DEFAULT_CHUNK}; '
+                             'memory ~40 kB per variant of a batch)')
+    parser.add_argument('--engine', choices=ENGINES, default='local',
+                        help='local: this machine (default; with --workers > 1 one process '
+                             'pool for the whole run); dask: a Dask distributed cluster (pip '
+                             'install .[cluster])')
+    parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                        help='dask: address of a running scheduler, e.g. tcp://10.0.0.5:8786 '
+                             '(default: one LocalCluster on this machine for the whole run)')
+    parser.add_argument('--workers', type=int, default=None, metavar='W',
+                        help='local: worker processes (default: the CPU count; 1 = this '
+                             'process); dask LocalCluster: workers (default 2)')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')

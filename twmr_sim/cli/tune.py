@@ -7,10 +7,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from twmr_sim.batch.engine import DEFAULT_CHUNK
 from twmr_sim.cli.progress import on_terminal, progress
+from twmr_sim.cli.sweep import add_run_options
 from twmr_sim.offline.outputs import default_run_dir
-from twmr_sim.sweep.engines import ENGINES
 from twmr_sim.sweep.summary import cell_text
 from twmr_sim.tune.outputs import PARAMETER_FILE, value_text, write_tune
 from twmr_sim.tune.spec import load_tune_spec, SAMPLERS
@@ -79,22 +78,5 @@ def register(subparsers: Any) -> None:
                         help="the sampler's seed (default: the spec's tune.seed, else its seed)")
     parser.add_argument('--variants', type=int, default=None, metavar='N',
                         help="variants per trial (default: the spec's)")
-    parser.add_argument('--duration', type=float, default=None, metavar='S',
-                        help="simulated time per variant [s] (default: the spec's, else the "
-                             "path's duration)")
-    parser.add_argument('--out', type=Path, default=None, metavar='DIR',
-                        help='output folder (default: runs/<time>-tune)')
-    parser.add_argument('--chunk', type=int, default=None, metavar='K',
-                        help=f'at most K variants per task and batch (default {DEFAULT_CHUNK})')
-    parser.add_argument('--engine', choices=ENGINES, default='local',
-                        help='local: this machine (default; one process pool for every '
-                             'trial when workers > 1); dask: a Dask cluster (pip install '
-                             '.[cluster])')
-    parser.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                        help='dask: address of a running scheduler, e.g. tcp://10.0.0.5:8786 '
-                             '(default: one LocalCluster on this machine for every trial)')
-    parser.add_argument('--workers', type=int, default=None, metavar='W',
-                        help='local: worker processes (default: the CPU count; 1 = this '
-                             'process); dask LocalCluster: workers (default 2)')
-    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    add_run_options(parser, 'tune')
     parser.set_defaults(handler=handle_tune)

@@ -196,12 +196,10 @@ def run_sweep(spec: SweepSpec, engine: str = 'local', workers: Optional[int] = N
         ParameterError: a bad engine, worker count, chunk or scheduler option.
         TwmrError: Dask is missing, or its scheduler cannot be reached.
     """
-    choice('--engine', engine, ENGINES)
+    check_engine(engine, scheduler)
     values = spec.draw()
     started = time.perf_counter()
     if engine == 'local':
-        if scheduler:
-            raise ParameterError('--scheduler: expected --engine dask, got --engine local')
         count = pool.workers if pool is not None else local_workers(workers)
         chunk_size = _balanced_chunk(len(values), chunk, count)
         tasks = make_tasks(spec, values, chunk_size)
@@ -320,6 +318,31 @@ def local_pool(workers: Optional[int]) -> ContextManager[Optional[WorkerPool]]:
     return WorkerPool(count) if count > 1 else contextlib.nullcontext()
 
 
+def check_engine(engine: str, scheduler: Optional[str]) -> None:
+    """Refuse an engine that is not one of ``ENGINES``, or a scheduler without ``dask``.
+
+    Raises:
+        ParameterError: naming ``--engine`` or ``--scheduler``.
+    """
+    choice('--engine', engine, ENGINES)
+    if scheduler and engine != 'dask':
+        raise ParameterError(f'--scheduler: expected --engine dask, got --engine {engine}')
+
+
+def import_distributed() -> Any:
+    """Return Dask's distributed module.
+
+    Raises:
+        TwmrError: it is not installed.
+    """
+    try:
+        import distributed
+    except ImportError:
+        raise TwmrError("--engine dask needs Dask's distributed scheduler: "
+                        "pip install '.[cluster]' (or pip install 'dask[distributed]')") from None
+    return distributed
+
+
 def _run_dask(spec: SweepSpec, values: Sequence[Values], workers: Optional[int],
               scheduler: Optional[str], chunk: Optional[int],
               progress: Optional[ProgressCallback]
@@ -332,11 +355,7 @@ def _run_dask(spec: SweepSpec, values: Sequence[Values], workers: Optional[int],
     Raises:
         TwmrError: ``distributed`` is not installed, or the scheduler cannot be reached.
     """
-    try:
-        import distributed
-    except ImportError:
-        raise TwmrError("--engine dask needs Dask's distributed scheduler: "
-                        "pip install '.[cluster]' (or pip install 'dask[distributed]')") from None
+    distributed = import_distributed()
     cluster = None
     try:
         if scheduler:

@@ -29,7 +29,7 @@ from twmr_control.core.parameters import (
     paper_config_path,
     read_yaml,
 )
-from twmr_control.core.validation import choice, integer, positive
+from twmr_control.core.validation import choice, integer, known_keys, positive
 from twmr_sim.batch.engine import PRECISIONS
 from twmr_sim.offline.scenario import Scenario, scenario_path
 from twmr_sim.sweep.distributions import Distribution, parse_distribution
@@ -195,10 +195,7 @@ def parse_spec(document: Any, path: Optional[Path] = None) -> SweepSpec:
     if not isinstance(document, Mapping):
         raise ConfigFileError(f'{label}: expected a mapping with keys {", ".join(SPEC_KEYS)}, '
                               f'got {type(document).__name__}')
-    unknown = sorted(str(key) for key in document if key not in SPEC_KEYS)
-    if unknown:
-        raise ParameterError(f'{label}: expected keys among {", ".join(SPEC_KEYS)}, got '
-                             f'unknown key(s) {", ".join(unknown)}')
+    known_keys(label, document, SPEC_KEYS)
     spec_dir = path.parent if path is not None else Path.cwd()
     base = (_resolve_base(document['base'], spec_dir, f'{label}: base')
             if document.get('base') is not None else paper_config_path())

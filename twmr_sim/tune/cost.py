@@ -21,7 +21,7 @@ from typing import Any, Callable, Dict, List, Mapping, NamedTuple, Optional
 import numpy as np
 
 from twmr_control.core.errors import ParameterError
-from twmr_control.core.validation import choice, finite_float
+from twmr_control.core.validation import choice, finite_float, known_keys
 from twmr_sim.sweep.engines import status, SweepResult
 
 COST_KEYS = ('name', 'quantile', 'torque_tv_weight')
@@ -196,10 +196,7 @@ def parse_cost(text: Any, where: str) -> CostSpec:
     if not isinstance(text, Mapping):
         raise ParameterError(f'{where}: expected a cost name ({", ".join(COSTS)}) or a '
                              f'mapping with keys {", ".join(COST_KEYS)}, got {text!r}')
-    unknown = sorted(str(key) for key in text if key not in COST_KEYS)
-    if unknown:
-        raise ParameterError(f'{where}: expected keys among {", ".join(COST_KEYS)}, got '
-                             f'unknown key(s) {", ".join(unknown)}')
+    known_keys(where, text, COST_KEYS)
     name = choice(f'{where}.name', text.get('name', 'error_rms'), tuple(COSTS))
     quantile = finite_float(f'{where}.quantile', text.get('quantile', DEFAULT_QUANTILE),
                             minimum=0.0, maximum=1.0)

@@ -30,7 +30,7 @@ from twmr_control.core.controller import CONTROLLER_SCHEMA
 from twmr_control.core.errors import ConfigFileError, ParameterError
 from twmr_control.core.parameters import node_parameters, read_yaml
 from twmr_control.core.schema import Param
-from twmr_control.core.validation import choice, finite_float, integer
+from twmr_control.core.validation import choice, finite_float, integer, known_keys
 from twmr_sim.offline.metrics import STEADY_AFTER_S
 from twmr_sim.sweep.overrides import split_name
 from twmr_sim.sweep.spec import parse_spec, SweepSpec
@@ -204,10 +204,7 @@ def parse_tune_spec(document: Any, path: Optional[Path] = None) -> TuneSpec:
     if not isinstance(section, Mapping):
         raise ParameterError(f'{label}: tune: expected a mapping with keys '
                              f'{", ".join(TUNE_KEYS)}, got {section!r}')
-    unknown = sorted(str(key) for key in section if key not in TUNE_KEYS)
-    if unknown:
-        raise ParameterError(f'{label}: tune: expected keys among {", ".join(TUNE_KEYS)}, got '
-                             f'unknown key(s) {", ".join(unknown)}')
+    known_keys(f'{label}: tune', section, TUNE_KEYS)
     sweep = parse_spec({key: value for key, value in document.items() if key != 'tune'}, path)
     cost = parse_cost(section.get('cost'), f'{label}: tune.cost')
     check_duration(sweep, cost, f'{label}: duration_s')

@@ -18,10 +18,16 @@ import time
 from typing import Any, Callable, Dict, Iterator, List, NamedTuple, Optional, Tuple
 import warnings
 
-from twmr_control.core.errors import ParameterError, TwmrError
-from twmr_control.core.validation import choice, integer
+from twmr_control.core.errors import TwmrError
+from twmr_control.core.validation import integer
 from twmr_sim.offline.scenario import Scenario
-from twmr_sim.sweep.engines import ENGINES, local_pool, run_sweep, SweepResult
+from twmr_sim.sweep.engines import (
+    check_engine,
+    import_distributed,
+    local_pool,
+    run_sweep,
+    SweepResult,
+)
 from twmr_sim.tune.cost import cost_of, CostParts
 from twmr_sim.tune.spec import TuneSpec
 
@@ -103,20 +109,6 @@ def _import_optuna(sampler: str) -> Any:
     return optuna
 
 
-def _import_distributed() -> Any:
-    """Return Dask's distributed module.
-
-    Raises:
-        TwmrError: it is not installed.
-    """
-    try:
-        import distributed
-    except ImportError:
-        raise TwmrError("--engine dask needs Dask's distributed scheduler: "
-                        "pip install '.[cluster]' (or pip install 'dask[distributed]')") from None
-    return distributed
-
-
 def check_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> None:
     """Connect to a Dask scheduler once, quickly, so that a wrong address fails at once.
 
@@ -127,7 +119,7 @@ def check_scheduler(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> Non
     Raises:
         TwmrError: Dask is missing, or the scheduler does not answer, naming the address.
     """
-    distributed = _import_distributed()
+    distributed = import_distributed()
     try:
         client = distributed.Client(address, timeout=timeout_s)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
@@ -148,7 +140,7 @@ def _dask_scheduler(scheduler: Optional[str], workers: Optional[int]) -> Iterato
         check_scheduler(scheduler)
         yield scheduler
         return
-    cluster = _import_distributed().LocalCluster(
+    cluster = import_distributed().LocalCluster(
         n_workers=2 if workers is None else integer('--workers', workers, minimum=1),
         processes=True, threads_per_worker=1, dashboard_address=None)
     try:
@@ -206,9 +198,7 @@ def run_tune(spec: TuneSpec, engine: str = 'local', workers: Optional[int] = Non
         TwmrError: Optuna or Dask is missing, the scheduler cannot be reached, or no
             variant of the spec can run.
     """
-    choice('--engine', engine, ENGINES)
-    if scheduler and engine != 'dask':
-        raise ParameterError(f'--scheduler: expected --engine dask, got --engine {engine}')
+    check_engine(engine, scheduler)
     optuna = _import_optuna(spec.sampler)
     duration = spec.sweep.duration_s
     if duration is None:

@@ -23,6 +23,16 @@ from twmr_control.core.trajectory.points import ReferenceAccel, ReferencePoint
 from twmr_control.core.trajectory.profile import build_profile, Limits
 
 
+def _reference(p: Any, v: float, dv: float) -> Tuple[ReferencePoint, ReferenceAccel]:
+    """R and its accelerations at path point ``p``, moving at v [m/s] with v̇ [m/s²].
+
+    ω_r = κ v and ω̇_r = κ' v² + κ v̇ (κ' = dκ/ds).
+    """
+    kappa, dkappa = float(p.kappa), float(p.dkappa)
+    return (ReferencePoint(float(p.x), float(p.y), float(p.phi), v, kappa * v),
+            ReferenceAccel(dv, dkappa * v * v + kappa * dv))
+
+
 class _Sampled:
     """What a trajectory with accelerations derives from its ``sample_with_accel``."""
 
@@ -89,10 +99,7 @@ class TimedTrajectory(_Sampled):
         if last[0] == t:
             return last[1], last[2]
         s, ds, dds = self.profile.state(t)
-        p = self.path.at(s)
-        kappa, dkappa = float(p.kappa), float(p.dkappa)
-        point = ReferencePoint(float(p.x), float(p.y), float(p.phi), ds, kappa * ds)
-        accel = ReferenceAccel(dds, dkappa * ds * ds + kappa * dds)
+        point, accel = _reference(self.path.at(s), ds, dds)
         last[:] = (t, point, accel)
         return point, accel
 
@@ -175,11 +182,9 @@ class NaturalTrajectory(_Sampled):
         sigma, dsigma, ddsigma = self.profile.state(t)
         du, ddu = dsigma / scale, ddsigma / scale
         p, speed, dspeed = self.path.at_parameter(sigma / scale)
-        kappa, dkappa = float(p.kappa), float(p.dkappa)
         v = float(speed) * du
         dv = float(dspeed) * du * du + float(speed) * ddu
-        point = ReferencePoint(float(p.x), float(p.y), float(p.phi), v, kappa * v)
-        accel = ReferenceAccel(dv, dkappa * v * v + kappa * dv)
+        point, accel = _reference(p, v, dv)
         last[:] = (t, point, accel)
         return point, accel
 
